@@ -1,0 +1,5 @@
+import sys
+
+from mixgail.cli import main
+
+sys.exit(main())
