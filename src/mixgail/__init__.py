@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from mixgail.envs import register_envs as _register_envs
 from mixgail.errors import MixgailError
+from mixgail.rewards.constraint import ConstraintReward, constraint_reward
 
 __version__ = "0.1.0"
 
 _register_envs()
 
-__all__ = ["MixgailError", "__version__"]
+__all__ = ["ConstraintReward", "MixgailError", "__version__", "constraint_reward"]

@@ -1,0 +1,55 @@
+"""The GAIL discriminator D_w(s, a) (paper eq. 1).
+
+Sign convention, stated once for the whole library (ALGORITHM.md):
+
+    the network outputs a logit l(s, a) and D(s, a) = sigmoid(l) is the paper's D, which
+    tends to 1 on *policy* samples and to 0 on *expert* samples.
+
+So a large logit means "looks like the policy", and the policy's reward -log D = softplus(-l)
+is large where the discriminator believes the sample is an expert's. Every reward form and
+every loss in :mod:`mixgail.rewards.gail` reads this convention from here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from mixgail.nets.mlp import mlp
+
+
+class Discriminator(nn.Module):
+    """An MLP on (standardised state, action) -> logit of D (policy-vs-expert).
+
+    States are standardised with a fixed mean and std (from the demonstration states, set once
+    by the trainer with :meth:`set_state_stats` and saved in the state dict); actions are given
+    in the actor's normalised space, clipped to [-1, 1] (what the env executes).
+
+    Args:
+        obs_dim: state size D.
+        act_dim: action size A.
+        hidden: hidden layer widths.
+    """
+
+    obs_mean: torch.Tensor
+    obs_std: torch.Tensor
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (100, 100)) -> None:
+        super().__init__()
+        self.obs_dim = int(obs_dim)
+        self.act_dim = int(act_dim)
+        self.net = mlp(self.obs_dim + self.act_dim, 1, hidden, activation=nn.Tanh, out_gain=1.0)
+        self.register_buffer("obs_mean", torch.zeros(self.obs_dim))
+        self.register_buffer("obs_std", torch.ones(self.obs_dim))
+
+    def set_state_stats(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Fix the state standardisation (mean, std: (D,))."""
+        self.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.obs_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-6))
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Logits l(s, a): ``obs (B, D)`` raw states, ``actions (B, A)`` actor space -> ``(B,)``."""
+        x = torch.cat([(obs - self.obs_mean) / self.obs_std, actions.clamp(-1.0, 1.0)], dim=-1)
+        return self.net(x).squeeze(-1)

@@ -1,0 +1,79 @@
+"""Discriminator losses, the reward the policy gets from D, and the diagnostics.
+
+All functions take logits l with D = sigmoid(l) -> 1 on policy samples (see
+:mod:`mixgail.nets.discriminator` for the convention). Useful identities:
+-log D = softplus(-l), -log(1 - D) = softplus(l).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from mixgail.errors import MixgailError
+
+REWARD_FORMS = ("-logD", "log(1-D)", "logit")
+"""Reward forms: ``-logD`` (paper eq. 10, default; always positive, so with crash
+terminations it pays a survival bonus, see docs), ``log(1-D)`` (always negative: pays for
+ending episodes early), ``logit`` (-l = log(1-D) - log D, unbiased in sign)."""
+
+
+def gail_reward(logits: torch.Tensor, form: str = "-logD") -> torch.Tensor:
+    """The policy's reward from the discriminator logits, any shape -> same shape."""
+    if form == "-logD":
+        return F.softplus(-logits)
+    if form == "log(1-D)":
+        return -F.softplus(logits)
+    if form == "logit":
+        return -logits
+    raise MixgailError(f"unknown GAIL reward form {form!r}; known forms: {', '.join(REWARD_FORMS)}")
+
+
+def discriminator_loss(logits_policy: torch.Tensor, logits_expert: torch.Tensor) -> torch.Tensor:
+    """Negative of Algorithm 1 line 3's objective E_pi[log D] + E_E[log(1 - D)] (a scalar).
+
+    ``logits_policy (Bp,)``, ``logits_expert (Be,)``.
+    """
+    return F.softplus(-logits_policy).mean() + F.softplus(logits_expert).mean()
+
+
+def gradient_affecting_loss(
+    logits_policy: torch.Tensor,
+    logits_expert: torch.Tensor,
+    logits_negative: torch.Tensor,
+    eta: float,
+) -> torch.Tensor:
+    """Negative of the gradient-affecting MixGAIL objective (eqs. 15-16), a scalar.
+
+    Ascends E_pi[log D] + E_E[log(1 - D)] - eta * (E_pi[log D] + E_N[log(1 - D)]):
+    the negative demonstrations enter the discriminator's gradient with weight eta, pushed
+    towards the *policy* side. The E_N term is unbounded below, which is why a large eta
+    diverges (as the paper reports); nothing here tames it on purpose.
+    """
+    log_d_policy = -F.softplus(-logits_policy).mean()  # E_pi[log D]
+    log_1md_expert = -F.softplus(logits_expert).mean()  # E_E[log(1 - D)]
+    log_1md_negative = -F.softplus(logits_negative).mean()  # E_N[log(1 - D)]
+    objective = log_d_policy + log_1md_expert - eta * (log_d_policy + log_1md_negative)
+    return -objective
+
+
+def discriminator_stats(logits_policy: torch.Tensor, logits_expert: torch.Tensor) -> dict[str, float]:
+    """Diagnostics from one pure function: accuracies and entropy (imitation's train stats).
+
+    ``disc/expert_acc``: fraction of expert samples with D < 0.5 (called expert);
+    ``disc/policy_acc``: fraction of policy samples with D > 0.5; ``disc/entropy``: mean
+    binary entropy of D over both sets (nats; log 2 = undecided); ``disc/loss``; and the mean
+    D on each set.
+    """
+    with torch.no_grad():
+        both = torch.cat([logits_policy, logits_expert])
+        p = torch.sigmoid(both)
+        entropy = -(p * F.logsigmoid(both) + (1 - p) * F.logsigmoid(-both))
+        return {
+            "disc/loss": float(discriminator_loss(logits_policy, logits_expert)),
+            "disc/expert_acc": float((logits_expert < 0).float().mean()),
+            "disc/policy_acc": float((logits_policy > 0).float().mean()),
+            "disc/entropy": float(entropy.mean()),
+            "disc/d_expert": float(torch.sigmoid(logits_expert).mean()),
+            "disc/d_policy": float(torch.sigmoid(logits_policy).mean()),
+        }

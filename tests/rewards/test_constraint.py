@@ -1,0 +1,133 @@
+"""CoR properties (ALGORITHM.md): range, symmetry point, direction, sharpness, duplication."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import mixgail
+from mixgail.errors import MixgailError
+from mixgail.rewards.constraint import FORMS, ConstraintReward, constraint_reward
+
+
+def _sets(seed: int = 0, dim: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    expert = rng.normal(size=(200, dim)) + 2.0
+    negative = rng.normal(size=(150, dim)) - 2.0
+    return expert, negative
+
+
+def test_public_names() -> None:
+    assert mixgail.constraint_reward is constraint_reward
+    assert mixgail.ConstraintReward is ConstraintReward
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_values_lie_in_open_unit_interval(form: str) -> None:
+    expert, negative = _sets()
+    queries = np.random.default_rng(1).normal(size=(500, 3)) * 4
+    cor = constraint_reward(queries, expert, negative, form=form)
+    assert cor.shape == (500,)
+    assert np.all((cor > 0) & (cor < 1))
+
+
+@pytest.mark.parametrize("form", ["kernel-ratio", "nearest"])
+def test_exactly_half_when_equidistant(form: str) -> None:
+    # Mirror-symmetric sets: the origin is exactly as near to both (and the union mean is 0).
+    expert = np.array([[1.0, 0.5], [2.0, -1.0], [0.5, 3.0]])
+    negative = -expert
+    cor = constraint_reward(np.zeros((1, 2)), expert, negative, form=form)
+    assert cor[0] == 0.5
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_above_half_nearer_the_expert_set(form: str) -> None:
+    expert, negative = _sets()
+    cor = constraint_reward(np.array([[2.0, 2.0, 2.0], [-2.0, -2.0, -2.0]]), expert, negative, form=form)
+    assert cor[0] > 0.5 > cor[1]
+
+
+def test_larger_alpha_is_sharper() -> None:
+    expert = np.array([[1.0, 0.0]])
+    negative = np.array([[-1.0, 0.0]])
+    query = np.array([[3.0, 0.0]])  # twice as far from the negative as from the expert
+    values = [float(constraint_reward(query, expert, negative, alpha=a)[0]) for a in (0.5, 1.0, 4.0, 50.0)]
+    assert all(v > 0.5 for v in values)
+    assert values == sorted(values) and values[-1] > 0.99, values  # heavier tails for small alpha
+
+
+@pytest.mark.parametrize("form", ["kernel-ratio", "nearest"])
+def test_duplicating_a_set_changes_nothing(form: str) -> None:
+    expert, negative = _sets()
+    queries = np.random.default_rng(2).normal(size=(50, 3))
+    base = constraint_reward(queries, expert, negative, form=form)
+    # Duplicating one set would move the union's standardisation, so pin it to compare.
+    cor = ConstraintReward(expert, negative, form=form)
+    dup = ConstraintReward(np.concatenate([expert, expert]), negative, form=form, state_mean=cor.mean, state_std=cor.std)
+    np.testing.assert_allclose(dup(queries), cor(queries), rtol=1e-6)
+    both = constraint_reward(queries, np.concatenate([expert] * 3), np.concatenate([negative] * 3), form=form)
+    np.testing.assert_allclose(both, base, rtol=1e-5)
+
+
+@pytest.mark.parametrize("alpha", [1.0, 3.0, 100.0])
+def test_finite_far_from_all_data(alpha: float) -> None:
+    expert, negative = _sets()
+    far = np.array([[1e4, 1e4, 1e4], [-1e5, 3e4, 0.0]])
+    cor = constraint_reward(far, expert, negative, alpha=alpha)
+    assert np.all(np.isfinite(cor)) and np.all((cor > 0) & (cor < 1))
+
+
+@pytest.mark.parametrize("alpha", [1.0, 2.5])
+def test_chunked_float32_matches_float64_reference(alpha: float) -> None:
+    expert, negative = _sets(dim=5)
+    queries = np.random.default_rng(3).normal(size=(300, 5)) * 2
+    # Reference: direct formula in float64 on the standardised states.
+    union = np.concatenate([expert, negative])
+    mu, sd = union.mean(0), union.std(0)
+    z = lambda x: (x - mu) / sd  # noqa: E731
+    def log_mean_k(q, s):  # noqa: E306
+        d2 = ((z(q)[:, None, :] - z(s)[None, :, :]) ** 2).sum(-1)
+        logk = -(alpha + 1) / 2 * np.log1p(d2 / alpha)
+        mx = logk.max(1, keepdims=True)
+        return (mx[:, 0] + np.log(np.exp(logk - mx).mean(1)))
+    ref = 1 / (1 + np.exp(log_mean_k(queries, negative) - log_mean_k(queries, expert)))
+    # Tiny tiles force many chunks in both directions.
+    got = ConstraintReward(expert, negative, alpha=alpha, max_tile_elements=5000)(queries)
+    np.testing.assert_allclose(got, ref, atol=1e-5)
+
+
+def test_tensor_in_tensor_out_and_state_dict_round_trip() -> None:
+    expert, negative = _sets()
+    cor = ConstraintReward(expert, negative, alpha=2.0)
+    q = torch.randn(20, 3)
+    out = cor(q)
+    assert isinstance(out, torch.Tensor) and out.shape == (20,)
+    again = ConstraintReward.from_state_dict(cor.state_dict())
+    torch.testing.assert_close(again(q), out, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"alpha": 0.0}, "alpha"),
+        ({"alpha": -1.0}, "alpha"),
+        ({"alpha": float("nan")}, "alpha"),
+        ({"form": "bogus"}, "known forms"),
+        ({"method": "bogus"}, "known methods"),
+    ],
+)
+def test_bad_arguments(kwargs: dict, message: str) -> None:
+    expert, negative = _sets()
+    with pytest.raises(MixgailError, match=message):
+        ConstraintReward(expert, negative, **kwargs)
+
+
+def test_bad_states() -> None:
+    expert, negative = _sets()
+    with pytest.raises(MixgailError, match="dimension"):
+        ConstraintReward(expert, negative[:, :2])
+    with pytest.raises(MixgailError, match="NaN"):
+        ConstraintReward(expert, np.full((3, 3), np.nan))
+    with pytest.raises(MixgailError, match="dimension"):
+        ConstraintReward(expert, negative)(np.zeros((2, 4)))
