@@ -14,4 +14,34 @@ __version__ = "0.1.0"
 
 _register_envs()
 
-__all__ = ["ConstraintReward", "MixgailError", "__version__", "constraint_reward"]
+
+
+def __getattr__(name: str):
+    # The trainers pull in torch-heavy modules; import them on first use.
+    lazy = {
+        "MixGAIL": "mixgail.trainers.methods",
+        "GAIL": "mixgail.trainers.methods",
+        "GradientMixGAIL": "mixgail.trainers.methods",
+        "AdversarialConfig": "mixgail.trainers.config",
+        "load_demonstrations": "mixgail.data.demonstrations",
+        "Policy": "mixgail.nets.policy",
+    }
+    if name in lazy:
+        import importlib
+
+        return getattr(importlib.import_module(lazy[name]), name)
+    raise AttributeError(f"module 'mixgail' has no attribute {name!r}")
+
+
+__all__ = [
+    "GAIL",
+    "AdversarialConfig",
+    "ConstraintReward",
+    "GradientMixGAIL",
+    "MixGAIL",
+    "MixgailError",
+    "Policy",
+    "__version__",
+    "constraint_reward",
+    "load_demonstrations",
+]

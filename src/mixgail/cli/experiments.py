@@ -11,13 +11,60 @@ from mixgail.cli.app import app
 
 @app.command()
 def demo(
-    quick: bool = typer.Option(False, "--quick", help="A smaller run (about 3 minutes)."),
-    out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory."),
+    quick: bool = typer.Option(False, "--quick", help="A smaller run (about 3 minutes instead of 15)."),
+    out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory (reused: finished parts are skipped)."),
+    workers: int = typer.Option(0, "--workers", help="Parallel runs (default: one per core)."),
 ) -> None:
-    """The main job: scripted expert -> expert and negative datasets -> GAIL vs MixGAIL on RCCar-v0."""
-    typer.echo(
-        "mixgail demo will: drive RCCar-v0 with the scripted expert, collect expert and negative "
-        "datasets, train GAIL and MixGAIL with BC pretraining over several seeds, and write a "
-        f"Table III comparison, learning curves and drive animations to {out}. "
-        "(The training pipeline is not wired into the demo yet.)"
-    )
+    """The main job on RCCar-v0: scripted expert -> expert and negative datasets -> GAIL vs
+    MixGAIL with BC pretraining over several seeds -> Table III, learning curves, drive GIFs."""
+    from mixgail.experiments.demo import run_demo
+
+    run_demo(out, quick=quick, workers=workers or None)
+
+
+@app.command()
+def experiment(
+    preset: str = typer.Argument(..., help="table1 | table2 | table3 (the paper's tables)."),
+    env: str = typer.Option("mixgail/RCCar-v0", "--env", help="Env id."),
+    seeds: int = typer.Option(5, "--seeds", help="Seeds per method."),
+    steps: int = typer.Option(0, "--steps", help="Env steps per run (default: the env's preset budget)."),
+    backend: str = typer.Option("local", "--backend", help="local (process pool) | ray."),
+    address: str = typer.Option("", "--address", help="Ray cluster address (default: a local Ray instance)."),
+    workers: int = typer.Option(0, "--workers", help="Local pool size (default: one per core)."),
+    out: Path = typer.Option(..., "--out", help="Experiment directory (rerun to skip finished runs and resume)."),
+) -> None:
+    """Run one of the paper's tables as a sweep and write its report."""
+    from mixgail.envs.make import resolve_env_id
+    from mixgail.experiments.presets import make_preset
+    from mixgail.experiments.report import render_markdown
+    from mixgail.experiments.runner import run_experiment
+    from mixgail.experiments.sweep import BACKENDS
+    from mixgail.errors import MixgailError
+
+    if seeds <= 0:
+        raise MixgailError(f"--seeds must be > 0, got {seeds}")
+    if steps < 0:
+        raise MixgailError(f"--steps must be > 0, got {steps}")
+    if backend not in BACKENDS:
+        raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    chosen = make_preset(preset, resolve_env_id(env), steps or None)
+    result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None, workers=workers or None)
+    typer.echo(render_markdown(result))
+    failed = sum(r.status == "failed" for r in runs)
+    if failed:
+        raise MixgailError(f"{failed} run(s) failed twice; see the messages above (the report covers the rest)")
+
+
+@app.command()
+def report(
+    directory: Path = typer.Argument(..., help="A results directory (run directories with config.json and progress.csv)."),
+    title: str = typer.Option("", "--title", help="Heading of table.md and the plot."),
+) -> None:
+    """Write table.md, table.csv and curves.png for the runs under DIRECTORY (files only)."""
+    from mixgail.experiments.report import render_markdown, write_report
+
+    result = write_report(directory, title=title or None)
+    for warning in result.warnings:
+        typer.echo(f"warning: left out {warning}", err=True)
+    typer.echo(render_markdown(result))
+    typer.echo(f"wrote {directory / 'table.md'}, {directory / 'table.csv'}, {directory / 'curves.png'}")

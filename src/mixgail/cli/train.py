@@ -1,0 +1,194 @@
+"""`mixgail train --algo gail|mixgail|mixgail-gradient|bc ...`.
+
+All options are parsed and checked here, in one place, into :class:`TrainOptions`; the
+command then builds the config of the chosen method and calls one library function:
+:func:`mixgail.trainers.bc.train_bc` for ``bc``, and
+``mixgail.trainers.adversarial.train_adversarial(config, out_dir, resume=...)`` for the
+adversarial methods.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import typer
+
+from mixgail.cli.app import app
+from mixgail.errors import MixgailError
+
+TRAIN_ALGOS = ("gail", "mixgail", "mixgail-gradient", "bc")
+RUN_MARKERS = ("config.json", "progress.csv")
+"""Files that mark a directory as a mixgail run (only such a directory is replaced by --force)."""
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """The parsed command line of ``mixgail train`` (None: not given, the method's default)."""
+
+    algo: str
+    env: str
+    expert: Path
+    negative: Path | None
+    eta0: float | None
+    eta_schedule: str | None
+    eta_decay: float | None
+    alpha: float | None
+    bc_epochs: int | None
+    steps: int
+    seed: int
+    out: Path
+    resume: bool
+    force: bool
+
+    def validate(self) -> None:
+        """Checks that need no file or env (one-line MixgailError each)."""
+        if self.algo not in TRAIN_ALGOS:
+            raise MixgailError(f"unknown --algo {self.algo!r}; choose one of {', '.join(TRAIN_ALGOS)}")
+        if self.steps <= 0:
+            raise MixgailError(f"--steps must be > 0, got {self.steps}")
+        if self.resume and self.force:
+            raise MixgailError("--resume and --force contradict each other")
+        if self.algo in ("mixgail", "mixgail-gradient") and self.negative is None:
+            raise MixgailError(f"--algo {self.algo} needs negative demonstrations (--negative PATH)")
+        if self.eta0 is not None and not (math.isfinite(self.eta0) and self.eta0 >= 0):
+            raise MixgailError(f"--eta0 must be >= 0, got {self.eta0}")
+        if self.alpha is not None and not (math.isfinite(self.alpha) and self.alpha > 0):
+            raise MixgailError(f"--alpha must be > 0, got {self.alpha}")
+        if self.eta_decay is not None and not (0 < self.eta_decay <= 1):
+            raise MixgailError(f"--eta-decay must be in (0, 1], got {self.eta_decay}")
+        if self.bc_epochs is not None and self.bc_epochs < 0:
+            raise MixgailError(f"--bc-epochs must be >= 0, got {self.bc_epochs}")
+        if self.algo == "bc":
+            given = [name for name, value in (
+                ("--negative", self.negative), ("--eta0", self.eta0), ("--eta-schedule", self.eta_schedule),
+                ("--eta-decay", self.eta_decay), ("--alpha", self.alpha), ("--bc-epochs", self.bc_epochs),
+            ) if value is not None]  # fmt: skip
+            if given:
+                raise MixgailError(
+                    f"{', '.join(given)} do(es) not apply to --algo bc (its --steps are gradient steps)"
+                )
+            if self.resume:
+                raise MixgailError("--resume is not supported for --algo bc (rerun it with --force)")
+        elif self.algo == "gail" and self.negative is not None:
+            raise MixgailError("--algo gail does not use negative demonstrations (drop --negative)")
+
+
+def prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
+    """Apply the output-directory rules before anything is written.
+
+    A missing or empty directory is fine. An existing run needs ``--resume`` (continue it) or
+    ``--force`` (replace it); ``--force`` only ever deletes a directory that holds a mixgail run
+    (a config.json or progress.csv), never an arbitrary one.
+    """
+    if resume:
+        if not out.is_dir():
+            raise MixgailError(f"nothing to resume: {out} does not exist")
+        return
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise MixgailError(f"{out} exists and is not a directory")
+    if not any(out.iterdir()):
+        return
+    if not force:
+        raise MixgailError(f"{out} already exists (pass --force to overwrite or --resume to continue)")
+    if not any((out / marker).exists() for marker in RUN_MARKERS):
+        raise MixgailError(f"{out} is not a mixgail run directory; refusing to overwrite it with --force")
+    shutil.rmtree(out)
+
+
+def run_training(options: TrainOptions) -> None:
+    """Validate, prepare the output directory and run the chosen method."""
+    options.validate()
+    if not options.expert.exists():
+        raise MixgailError(f"{options.expert}: dataset not found")
+    if options.negative is not None and not options.negative.exists():
+        raise MixgailError(f"{options.negative}: dataset not found")
+    from mixgail.envs.make import resolve_env_id
+
+    env_id = resolve_env_id(options.env)
+    if options.algo == "bc":
+        from mixgail.data.demonstrations import load_demonstrations
+        from mixgail.trainers.bc import BCConfig, train_bc
+
+        config = BCConfig(env=env_id, expert=str(options.expert), steps=options.steps, seed=options.seed)
+        expert = load_demonstrations(options.expert, env=env_id)  # bad data fails before --force deletes
+        prepare_out_dir(options.out, options.resume, options.force)
+        _, last = train_bc(config, options.out, expert=expert)
+        typer.echo(
+            f"bc: {options.steps} gradient steps, eval return {last['eval_return']:.4g}, "
+            f"scaled performance {last['scaled_performance']:.3f}; policy at {options.out / 'policy.pt'}"
+        )
+        return
+    _run_adversarial(options, env_id)
+
+
+def _run_adversarial(options: TrainOptions, env_id: str) -> None:
+    import importlib
+
+    from mixgail.data.demonstrations import load_demonstrations
+    from mixgail.trainers.config import AdversarialConfig
+
+    given = {
+        "eta0": options.eta0, "eta_schedule": options.eta_schedule, "eta_decay": options.eta_decay,
+        "alpha": options.alpha, "bc_epochs": options.bc_epochs,
+    }  # fmt: skip
+    config = AdversarialConfig(
+        algo=options.algo, env=env_id, steps=options.steps, seed=options.seed,
+        expert=str(options.expert), negative=str(options.negative or ""),
+        **{k: v for k, v in given.items() if v is not None},
+    )  # fmt: skip
+    # Read both datasets once up front so that bad data fails before --force deletes anything.
+    load_demonstrations(options.expert, env=env_id)
+    if options.negative is not None:
+        load_demonstrations(options.negative, env=env_id)
+    try:
+        adversarial = importlib.import_module("mixgail.trainers.adversarial")
+    except ModuleNotFoundError as exc:
+        if exc.name != "mixgail.trainers.adversarial":
+            raise
+        adversarial = None
+    train_adversarial = getattr(adversarial, "train_adversarial", None)
+    if train_adversarial is None:
+        raise MixgailError(f"--algo {options.algo} is not available yet (the adversarial trainer is not wired)")
+    prepare_out_dir(options.out, options.resume, options.force)
+    last = train_adversarial(config, options.out, resume=options.resume) or {}
+    if "eval_return" in last:
+        typer.echo(
+            f"{options.algo}: {options.steps} env steps, eval return {last['eval_return']:.4g}, "
+            f"scaled performance {last.get('scaled_performance', float('nan')):.3f}; run in {options.out}"
+        )
+
+
+@app.command()
+def train(
+    algo: str = typer.Option(..., "--algo", help="gail | mixgail | mixgail-gradient | bc."),
+    env: str = typer.Option(..., "--env", help="Env id, e.g. RCCar-v0."),
+    expert: Path = typer.Option(..., "--expert", help="Expert dataset path."),
+    steps: int = typer.Option(
+        ..., "--steps", help="Budget: env steps (adversarial methods) or gradient steps (bc)."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of everything."),
+    out: Path = typer.Option(..., "--out", help="Run directory."),
+    negative: Path | None = typer.Option(None, "--negative", help="Negative dataset path (mixgail, mixgail-gradient)."),
+    eta0: float | None = typer.Option(None, "--eta0", help="Initial eta (weight of CoR / of the negative term)."),
+    eta_schedule: str | None = typer.Option(
+        None, "--eta-schedule", help="constant | exponential | conditional."
+    ),
+    eta_decay: float | None = typer.Option(None, "--eta-decay", help="epsilon: eta <- epsilon * eta on decay."),
+    alpha: float | None = typer.Option(None, "--alpha", help="Sharpness of CoR's Student-t kernel (> 0)."),
+    bc_epochs: int | None = typer.Option(None, "--bc-epochs", help="BC pretraining epochs (adversarial methods)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue a killed run from its last checkpoint."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing run directory."),
+) -> None:
+    """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
+    run_training(
+        TrainOptions(
+            algo=algo, env=env, expert=expert, negative=negative, eta0=eta0,
+            eta_schedule=eta_schedule, eta_decay=eta_decay, alpha=alpha, bc_epochs=bc_epochs,
+            steps=steps, seed=seed, out=out, resume=resume, force=force,
+        )  # fmt: skip
+    )

@@ -1,0 +1,149 @@
+"""The rollout batch: what one call of :func:`mixgail.data.rollout.collect_rollout` returns.
+
+Arrays are numpy, time-major ``(T, B, ...)`` with T steps per env and B envs, float32 for
+observations, actions and rewards, bool for ``terminated`` / ``truncated``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mixgail.errors import MixgailError
+
+
+@dataclass
+class FlatBatch:
+    """A :class:`RolloutBatch` with time and env axes merged: N = T * B rows (row = t * B + b)."""
+
+    obs: np.ndarray
+    """(N, D) observations the actions were taken in."""
+    actions: np.ndarray
+    """(N, A) actor-space actions, unclipped, as sampled."""
+    env_actions: np.ndarray
+    """(N, A) env-scale actions, clipped, as sent to ``env.step``."""
+    log_probs: np.ndarray
+    """(N,) behaviour log-probs at sampling time (NaN for non-policy drivers)."""
+    rewards: dict[str, np.ndarray]
+    """{term: (N,)} reward terms."""
+    terminated: np.ndarray
+    """(N,) bool."""
+    truncated: np.ndarray
+    """(N,) bool."""
+    next_obs: np.ndarray
+    """(N, D) successor observations (final observation where the episode ended)."""
+
+
+@dataclass
+class RolloutBatch:
+    """T steps of B envs, time-major.
+
+    ``next_obs[t]`` is ``obs[t + 1]``, except where the episode of env b ended at step t: then
+    it is the episode's final observation (``info["final_obs"]``), never the first observation
+    of the next episode. That is what lets truncated steps bootstrap correctly and keeps
+    anything from leaking across an episode boundary.
+
+    ``rewards`` starts with the env's true reward under ``"env"``; reward terms (``gail``,
+    ``cor``, ...) are added by the trainer with :meth:`add_reward`, an explicit step before the
+    advantages are computed.
+
+    Episode statistics (``episode_*``) describe the episodes that *finished* during this
+    rollout (E of them, in order of finishing); their returns/lengths include steps taken in
+    earlier rollouts. ``episode_info`` holds per-episode aggregates of the env's final step
+    info (e.g. ``progress``, ``crashed``), NaN where an episode's info lacked the key.
+    """
+
+    obs: np.ndarray
+    """(T, B, D) observations the actions were taken in."""
+    actions: np.ndarray
+    """(T, B, A) actor-space actions, unclipped, as sampled (what ``log_probs`` refer to)."""
+    env_actions: np.ndarray
+    """(T, B, A) env-scale actions, clipped to the bounds: exactly what ``env.step`` got.
+    Use these for discriminators and datasets (demonstrations are in env scale)."""
+    log_probs: np.ndarray
+    """(T, B) behaviour log pi(actions | obs) at sampling time; NaN for non-policy drivers."""
+    rewards: dict[str, np.ndarray]
+    """{term: (T, B)} float32; ``"env"`` is the true reward."""
+    terminated: np.ndarray
+    """(T, B) bool: the episode reached a terminal state at step t (no bootstrap)."""
+    truncated: np.ndarray
+    """(T, B) bool: the episode was cut at step t (time limit; bootstrap from next_obs)."""
+    next_obs: np.ndarray
+    """(T, B, D) successor observations, final observation substituted at episode ends."""
+    episode_returns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))
+    """(E,) true (env) returns of the episodes that finished in this rollout."""
+    episode_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """(E,) their lengths in steps."""
+    episode_env_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """(E,) the sub-env each finished episode ran in."""
+    episode_info: dict[str, np.ndarray] = field(default_factory=dict)
+    """{key: (E,) float64} numeric entries of the final step's info, per finished episode."""
+
+    @property
+    def num_steps(self) -> int:
+        """T."""
+        return int(self.obs.shape[0])
+
+    @property
+    def num_envs(self) -> int:
+        """B."""
+        return int(self.obs.shape[1])
+
+    @property
+    def size(self) -> int:
+        """N = T * B env steps."""
+        return self.num_steps * self.num_envs
+
+    @property
+    def ended(self) -> np.ndarray:
+        """(T, B) bool: terminated or truncated."""
+        return self.terminated | self.truncated
+
+    def add_reward(self, name: str, values: np.ndarray) -> None:
+        """Add reward term ``name`` with per-step values (T, B) (or (T * B,), row-major)."""
+        values = np.asarray(values, dtype=np.float32)
+        if values.shape == (self.size,):
+            values = values.reshape(self.num_steps, self.num_envs)
+        if values.shape != (self.num_steps, self.num_envs):
+            raise MixgailError(
+                f"reward term {name!r} has shape {values.shape}, expected "
+                f"({self.num_steps}, {self.num_envs})"
+            )
+        self.rewards[name] = values
+
+    def flat(self) -> FlatBatch:
+        """Views with time and env merged, (T * B, ...); row t * B + b is step t of env b."""
+        n = self.size
+        return FlatBatch(
+            obs=self.obs.reshape(n, -1),
+            actions=self.actions.reshape(n, -1),
+            env_actions=self.env_actions.reshape(n, -1),
+            log_probs=self.log_probs.reshape(n),
+            rewards={k: v.reshape(n) for k, v in self.rewards.items()},
+            terminated=self.terminated.reshape(n),
+            truncated=self.truncated.reshape(n),
+            next_obs=self.next_obs.reshape(n, -1),
+        )
+
+    def episode_stats(self, prefix: str = "rollout/") -> dict[str, float]:
+        """Mean episode return / length / info aggregates of the finished episodes.
+
+        Keys: ``{prefix}ep_return``, ``{prefix}ep_length``, ``{prefix}episodes`` and
+        ``{prefix}ep_<info key>`` (NaN means when no episode finished, so that the columns of a
+        progress file stay fixed).
+        """
+        count = len(self.episode_returns)
+
+        def mean(x: np.ndarray) -> float:
+            x = x[~np.isnan(x)] if x.dtype.kind == "f" else x
+            return float(np.mean(x)) if len(x) else float("nan")
+
+        stats = {
+            f"{prefix}ep_return": mean(self.episode_returns.astype(np.float64)),
+            f"{prefix}ep_length": mean(self.episode_lengths.astype(np.float64)),
+            f"{prefix}episodes": float(count),
+        }
+        for key, values in self.episode_info.items():
+            stats[f"{prefix}ep_{key}"] = mean(values)
+        return stats

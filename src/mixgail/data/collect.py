@@ -1,0 +1,374 @@
+"""Collect demonstration datasets of exactly N state-action pairs.
+
+The env is stepped through :func:`mixgail.data.rollout.collect_rollout` (the one place where
+``env.step`` is called) in chunks; this module only cuts the stream of transitions into
+episodes, keeps the ones it wants and stops at the pair budget.
+
+Exact pair count. Episodes are kept in the order they finish. Once the kept episodes hold at
+least N pairs, the last one is cut to exactly N: its tail is dropped, its last stored pair is
+marked truncated (not terminated) and the episode is flagged ``cut``. Because that episode did
+run to its end, its metadata keeps the *complete* episode's return and length, so the mean
+return of the dataset is a mean over complete episodes (it is the denominator of scaled
+performance). Episodes still running in other sub-envs at that moment are dropped. With more
+than one sub-env, "in order of finishing" slightly favours short episodes; use
+``num_envs=1`` (the default) for an unbiased sample.
+
+Crashes. An episode crashed when it *terminated* and the env's final-step info reported a
+collision (``collision``, ``collisions`` or ``crashed`` > 0). ``crashed_only`` keeps only
+those episodes (negative demonstrations: drives that end in a wall); a budget of env steps
+guards against a source that never crashes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from mixgail.data.demonstrations import LABELS, Demonstrations, EpisodeInfo
+from mixgail.data.rollout import Driver, RolloutState, collect_rollout
+from mixgail.errors import MixgailError
+from mixgail.nets.policy import Policy
+
+CRASH_INFO_KEYS = ("collision", "collisions", "crashed")
+"""Final-step info keys that report a crash; any of them > 0 on a terminated step counts."""
+CHUNK_STEPS = 256
+"""Steps per sub-env of each rollout call while collecting."""
+
+
+@dataclass(frozen=True)
+class DemoSource:
+    """Where the actions come from: a policy sampled by the rollout, or a driver callable."""
+
+    name: str
+    """Recorded as each episode's ``source``, e.g. ``scripted(noise=0.3, speed_scale=1)``."""
+    policy: Policy | None = None
+    """Sampled (stochastically, with the rollout's seeded generator) when ``driver`` is None."""
+    driver: Driver | None = None
+    """Raw observations (B, D) -> env-scale actions (B, A)."""
+
+
+def policy_source(
+    policy: Policy,
+    name: str,
+    deterministic: bool = False,
+    noise: float = 0.0,
+    seed: int = 0,
+    action_space: gym.spaces.Box | None = None,
+) -> DemoSource:
+    """A source that drives with ``policy``.
+
+    Args:
+        policy: the policy (its normaliser is used as is and not updated).
+        name: the source string to record (e.g. the checkpoint path and its env steps).
+        deterministic: act with the Gaussian mean instead of sampling.
+        noise: std of extra Gaussian action noise, as a fraction of each action's half range
+            (a way to make negative demonstrations from a good policy).
+        seed: seeds the sampling and noise RNGs.
+        action_space: the env's single action space (for the noise scale); default: the
+            policy's bounds.
+    """
+    if noise < 0:
+        raise MixgailError(f"--noise must be >= 0, got {noise}")
+    if not deterministic and noise == 0:
+        return DemoSource(name=name, policy=policy)  # the rollout samples from the policy
+    generator = torch.Generator().manual_seed(int(seed))
+    rng = np.random.default_rng([int(seed), 1])
+    half_range = policy.scaler.half_range
+    if action_space is not None:
+        low, high = action_space.low, action_space.high
+        half_range = np.where(np.isfinite(high - low), (high - low) / 2.0, 1.0).astype(np.float32)
+
+    def drive(obs: np.ndarray) -> np.ndarray:
+        actions = policy.act(obs, deterministic=deterministic, generator=generator)
+        if noise > 0:
+            actions = actions + noise * half_range * rng.standard_normal(actions.shape)
+        return actions.astype(np.float32)
+
+    return DemoSource(name=name, driver=drive)
+
+
+def _crashed(terminated: bool, info: dict[str, np.ndarray], index: int) -> bool:
+    if not terminated:
+        return False
+    for key in CRASH_INFO_KEYS:
+        if key in info:
+            value = info[key][index]
+            if np.isfinite(value) and value > 0:
+                return True
+    return False
+
+
+@dataclass
+class _Episode:
+    """One finished episode's arrays (T, ...) and metadata, before the cut."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    next_obs: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    episode_return: float
+    length: int
+    crashed: bool
+    env_index: int
+
+
+def collect_demonstrations(
+    env: gym.vector.VectorEnv,
+    source: DemoSource,
+    num_pairs: int,
+    label: str,
+    seed: int,
+    env_id: str,
+    crashed_only: bool = False,
+    max_env_steps: int | None = None,
+    env_kwargs: dict | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Demonstrations:
+    """Drive ``env`` with ``source`` until exactly ``num_pairs`` pairs are kept.
+
+    Args:
+        env: a same-step-autoreset vector env (``make_vec_env``); it is reset with ``seed``
+            (sub-env i gets ``seed + i``).
+        source: the action source.
+        num_pairs: N > 0, the exact number of state-action pairs in the result.
+        label: "expert" or "negative".
+        seed: the collection seed (also recorded per episode).
+        env_id: recorded as the dataset's env id.
+        crashed_only: keep only episodes that end in a crash.
+        max_env_steps: give up (MixgailError) after this many env steps summed over sub-envs;
+            default ``20 * N + 100 * max_episode_steps`` (1000 when the env has no limit).
+        env_kwargs: recorded with the dataset.
+        progress: called as ``progress(pairs_kept, env_steps)`` after every chunk.
+
+    Returns:
+        The dataset; see the module docstring for the cut of the last episode.
+    """
+    if num_pairs <= 0:
+        raise MixgailError(f"--pairs must be > 0, got {num_pairs}")
+    if label not in LABELS:
+        raise MixgailError(f"--label must be one of {', '.join(LABELS)}, got {label!r}")
+    if max_env_steps is None:
+        spec_limit = _episode_limit(env_id)
+        max_env_steps = 20 * num_pairs + 100 * spec_limit
+    if max_env_steps < 1:
+        raise MixgailError(f"--max-env-steps must be >= 1, got {max_env_steps}")
+
+    num_envs = env.num_envs
+    state = RolloutState.start(env, seed=seed)
+    pending: list[list[tuple[np.ndarray, ...]]] = [[] for _ in range(num_envs)]
+    kept: list[_Episode] = []
+    kept_pairs = 0
+    finished = crashes = 0
+    while kept_pairs < num_pairs:
+        if state.env_steps >= max_env_steps:
+            what = "crashed episodes" if crashed_only else "episodes"
+            hint = (
+                "; the source rarely crashes: add --noise (or --speed-scale on Racing-v0), use a less trained "
+                "checkpoint, or raise --max-env-steps"
+                if crashed_only
+                else "; raise --max-env-steps"
+            )
+            raise MixgailError(
+                f"gave up after {state.env_steps} env steps: {finished} episodes finished, "
+                f"{crashes} crashed, {what} hold only {kept_pairs} of {num_pairs} pairs{hint}"
+            )
+        batch = collect_rollout(
+            env, source.policy, CHUNK_STEPS, state, driver=source.driver, update_normalizer=False
+        )
+        columns = (batch.obs, batch.env_actions, batch.next_obs, batch.rewards["env"],
+                   batch.terminated, batch.truncated)  # fmt: skip
+        start = np.zeros(num_envs, dtype=np.int64)
+        # Finished episodes are listed by step, then sub-env: the order of np.argwhere.
+        for k, (t, b) in enumerate(np.argwhere(batch.ended)):
+            pending[b].append(tuple(c[start[b] : t + 1, b] for c in columns))
+            start[b] = t + 1
+            parts = [np.concatenate(p) for p in zip(*pending[b], strict=True)]
+            pending[b] = []
+            if int(batch.episode_env_index[k]) != b or int(batch.episode_lengths[k]) != len(parts[0]):
+                raise RuntimeError("rollout episode statistics out of step with its arrays")
+            episode = _Episode(
+                *parts,
+                episode_return=float(batch.episode_returns[k]),
+                length=int(batch.episode_lengths[k]),
+                crashed=_crashed(bool(batch.terminated[t, b]), batch.episode_info, k),
+                env_index=int(b),
+            )
+            finished += 1
+            crashes += episode.crashed
+            if crashed_only and not episode.crashed:
+                continue
+            kept.append(episode)
+            kept_pairs += episode.length
+            if kept_pairs >= num_pairs:
+                break
+        else:  # no break: carry the unfinished tails over to the next chunk
+            for b in range(num_envs):
+                if start[b] < batch.num_steps:
+                    pending[b].append(tuple(c[start[b] :, b] for c in columns))
+        if progress is not None:
+            progress(min(kept_pairs, num_pairs), state.env_steps)
+    return _assemble(kept, num_pairs, label, seed, source.name, env_id, env_kwargs or {})
+
+
+def _episode_limit(env_id: str) -> int:
+    try:
+        limit = gym.spec(env_id).max_episode_steps
+    except gym.error.Error:
+        limit = None
+    return int(limit) if limit else 1000
+
+
+def _assemble(
+    episodes: list[_Episode],
+    num_pairs: int,
+    label: str,
+    seed: int,
+    source: str,
+    env_id: str,
+    env_kwargs: dict,
+) -> Demonstrations:
+    """Concatenate the kept episodes, cutting the last one so that exactly N pairs remain."""
+    import mixgail
+
+    excess = sum(ep.length for ep in episodes) - num_pairs
+    infos: list[EpisodeInfo] = []
+    arrays: list[list[np.ndarray]] = [[] for _ in range(7)]
+    for index, ep in enumerate(episodes):
+        keep = ep.length - excess if index == len(episodes) - 1 else ep.length
+        cut = keep < ep.length
+        terminated = ep.terminated[:keep].copy()
+        truncated = ep.truncated[:keep].copy()
+        if cut:  # the collection budget, not the env, ended this episode's stored part
+            terminated[-1], truncated[-1] = False, True
+        pieces = (ep.obs[:keep], ep.actions[:keep], ep.next_obs[:keep], ep.rewards[:keep],
+                  terminated, truncated, np.full(keep, index, np.int64))  # fmt: skip
+        for store, values in zip(arrays, pieces, strict=True):
+            store.append(values)
+        infos.append(
+            EpisodeInfo(
+                label=label,
+                episode_return=ep.episode_return,
+                length=ep.length,
+                crashed=ep.crashed,
+                source=source,
+                seed=seed,
+                cut=cut,
+                env_index=ep.env_index,
+            )
+        )
+    obs, actions, next_obs, rewards, terminated, truncated, episode_id = (np.concatenate(a) for a in arrays)
+    return Demonstrations(
+        obs=obs,
+        actions=actions,
+        next_obs=next_obs,
+        rewards=rewards,
+        terminated=terminated,
+        truncated=truncated,
+        episode_id=episode_id,
+        episodes=tuple(infos),
+        env_id=env_id,
+        label=label,
+        env_kwargs=dict(env_kwargs),
+        created_by=f"mixgail {mixgail.__version__}",
+    )
+
+
+def make_source(
+    env: gym.vector.VectorEnv,
+    env_id: str,
+    policy: str,
+    noise: float = 0.0,
+    speed_scale: float = 1.0,
+    deterministic: bool = False,
+    seed: int = 0,
+) -> DemoSource:
+    """The source named on the command line: ``scripted`` or a policy checkpoint path.
+
+    ``scripted`` is the envs' pure-pursuit driver (``make_scripted_driver``) with action noise
+    ``noise`` and target speed times ``speed_scale``; a checkpoint must hold a policy trained
+    on ``env_id`` (raises MixgailError otherwise).
+    """
+    from mixgail.envs.make import resolve_env_id
+
+    if noise < 0:
+        raise MixgailError(f"--noise must be >= 0, got {noise}")
+    if speed_scale <= 0:
+        raise MixgailError(f"--speed-scale must be > 0, got {speed_scale}")
+    if policy == "scripted":
+        try:
+            from mixgail.envs.scripted import make_scripted_driver
+        except ModuleNotFoundError:
+            raise MixgailError("the scripted driver is not available yet") from None
+        try:
+            driver = make_scripted_driver(env, noise=noise, speed_scale=speed_scale, seed=seed)
+        except ModuleNotFoundError as exc:  # a driver module of the envs not written yet
+            if not (exc.name or "").startswith("mixgail."):
+                raise
+            raise MixgailError(f"the scripted driver for {env_id} is not available yet") from None
+        return DemoSource(
+            name=f"scripted(noise={noise:g}, speed_scale={speed_scale:g})", driver=driver
+        )
+    if speed_scale != 1.0:
+        raise MixgailError("--speed-scale applies to the scripted driver only")
+    path = Path(policy)
+    loaded = Policy.load(
+        path,
+        observation_space=env.single_observation_space,
+        action_space=env.single_action_space,
+    )
+    try:
+        trained_on = resolve_env_id(loaded.env_id)
+    except MixgailError:
+        trained_on = loaded.env_id
+    if trained_on != resolve_env_id(env_id):
+        raise MixgailError(f"{path} is a policy for {loaded.env_id}, not for {env_id}")
+    env_steps = loaded.metadata.get("env_steps")
+    mode = "deterministic" if deterministic else "stochastic"
+    extra = f", noise={noise:g}" if noise else ""
+    name = f"checkpoint({path}, env_steps={env_steps}, {mode}{extra})"
+    return policy_source(
+        loaded, name, deterministic, noise, seed, action_space=env.single_action_space
+    )
+
+
+def collect(
+    env_id: str,
+    policy: str,
+    num_pairs: int,
+    label: str,
+    seed: int,
+    noise: float = 0.0,
+    speed_scale: float = 1.0,
+    deterministic: bool = False,
+    crashed_only: bool = False,
+    num_envs: int = 1,
+    max_env_steps: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Demonstrations:
+    """What ``mixgail collect`` does before saving: make the env and the source, collect.
+
+    See :func:`collect_demonstrations` and :func:`make_source` for the arguments.
+    """
+    from mixgail.envs.make import make_vec_env, resolve_env_id
+
+    if num_pairs <= 0:
+        raise MixgailError(f"--pairs must be > 0, got {num_pairs}")
+    if label not in LABELS:
+        raise MixgailError(f"--label must be one of {', '.join(LABELS)}, got {label!r}")
+    env_id = resolve_env_id(env_id)
+    env = make_vec_env(env_id, num_envs)
+    try:
+        source = make_source(env, env_id, policy, noise, speed_scale, deterministic, seed)
+        return collect_demonstrations(
+            env, source, num_pairs, label, seed, env_id, crashed_only, max_env_steps,
+            progress=progress,
+        )  # fmt: skip
+    finally:
+        env.close()

@@ -1,0 +1,591 @@
+"""Demonstration datasets: state-action pairs labelled ``expert`` or ``negative``.
+
+A :class:`Demonstrations` holds N state-action pairs as flat arrays (the paper counts pairs,
+not episodes) plus one :class:`EpisodeInfo` per episode. On disk a dataset is a **Minari
+dataset directory** (``metadata.json`` + ``main_data.hdf5``, HDF5 backend) at any path the user
+chooses, so ``minari.MinariDataset(path)`` reads it as it is; mixgail's own fields live under
+the ``"mixgail"`` key of ``metadata.json`` and in the attributes of each ``episode_<i>`` group.
+The schema and the reasons for choosing Minari are in docs/datasets.md.
+
+Nothing here pickles: loading reads JSON and numeric HDF5 arrays only, so it never runs code
+from the file. Saving is atomic (a temporary directory next to the target, then a rename).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import uuid
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from mixgail.errors import MixgailError
+
+FORMAT_NAME = "mixgail-demonstrations"
+"""Value of ``metadata.json["mixgail"]["format"]``: marks a directory as a mixgail dataset."""
+FORMAT_VERSION = 1
+"""Schema version written by this code; loading refuses newer versions."""
+LABELS = ("expert", "negative")
+"""The two kinds of demonstrations (expert drives, and negative ones such as crashes)."""
+
+_METADATA_FILE = "metadata.json"
+_DATA_FILE = "main_data.hdf5"
+
+
+@dataclass(frozen=True)
+class EpisodeInfo:
+    """Metadata of one episode of a dataset.
+
+    ``length`` and ``episode_return`` describe the *whole* episode as the env ran it, even when
+    collection cut it short to hit an exact pair count (``cut``): then only its first
+    ``num_pairs < length`` pairs are stored, and its return is still the full-episode return, so
+    the dataset's mean return is a mean over complete episodes (see ``Demonstrations.mean_return``).
+    """
+
+    label: str
+    """"expert" or "negative"."""
+    episode_return: float
+    """Undiscounted true-reward return of the complete episode."""
+    length: int
+    """Steps of the complete episode (>= the pairs stored for it)."""
+    crashed: bool
+    """The episode ended in a crash (terminated with a collision reported in ``info``)."""
+    source: str
+    """The policy that drove, e.g. ``scripted(noise=0.3, speed_scale=1.0)`` or
+    ``checkpoint(path=..., env_steps=20000)``."""
+    seed: int | None = None
+    """Seed of the collection run (sub-env i of a vector env was reset with seed + i)."""
+    cut: bool = False
+    """Collection stopped inside this episode: its last stored pair is marked truncated."""
+    env_index: int = 0
+    """Index of the sub-env (of the vector env) that produced the episode."""
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstrations:
+    """N state-action pairs from E episodes, with per-episode and dataset-level metadata.
+
+    Pairs of one episode are contiguous and in time order; ``episode_id[k]`` is the index in
+    ``episodes`` of the episode that pair k belongs to (0, 0, ..., 1, 1, ..., E-1). The last pair
+    of every episode has ``terminated`` or ``truncated`` set, no other pair does. The
+    constructor validates all of this and raises :class:`MixgailError` when it does not hold.
+    """
+
+    obs: np.ndarray
+    """(N, D) float32 observations s_t."""
+    actions: np.ndarray
+    """(N, A) float32 actions a_t (as executed by the env, i.e. after clipping to its bounds)."""
+    next_obs: np.ndarray
+    """(N, D) float32 observations s_{t+1} (the final observation on an episode's last step)."""
+    rewards: np.ndarray
+    """(N,) float32 true env rewards; for returns and evaluation only, never for imitation."""
+    terminated: np.ndarray
+    """(N,) bool: the env ended the episode at this step (crash, goal)."""
+    truncated: np.ndarray
+    """(N,) bool: the episode stopped here without terminating (time limit, or collection cut)."""
+    episode_id: np.ndarray
+    """(N,) int64 index into ``episodes``."""
+    episodes: tuple[EpisodeInfo, ...]
+    """(E,) per-episode metadata."""
+    env_id: str
+    """Gymnasium id of the env the data came from."""
+    label: str
+    """"expert" or "negative": the label of every episode."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments the env was made with (JSON-serialisable)."""
+    created_by: str = ""
+    """Software that wrote the data, e.g. ``mixgail 0.1.0``."""
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    # -- derived quantities ------------------------------------------------------------------
+    @property
+    def states(self) -> np.ndarray:
+        """(N, D) the states s_E / s_N of the pairs (the constraint reward's point sets)."""
+        return self.obs
+
+    @property
+    def num_pairs(self) -> int:
+        """N, the number of state-action pairs."""
+        return int(self.obs.shape[0])
+
+    @property
+    def num_episodes(self) -> int:
+        """E, the number of episodes (a cut episode counts as one)."""
+        return len(self.episodes)
+
+    @property
+    def obs_shape(self) -> tuple[int, ...]:
+        """Shape of one observation, (D,)."""
+        return tuple(self.obs.shape[1:])
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        """Shape of one action, (A,)."""
+        return tuple(self.actions.shape[1:])
+
+    @property
+    def episode_returns(self) -> np.ndarray:
+        """(E,) float64 complete-episode returns."""
+        return np.array([ep.episode_return for ep in self.episodes], dtype=np.float64)
+
+    @property
+    def episode_lengths(self) -> np.ndarray:
+        """(E,) int64 complete-episode lengths."""
+        return np.array([ep.length for ep in self.episodes], dtype=np.int64)
+
+    @property
+    def mean_return(self) -> float:
+        """Mean return over complete episodes: the denominator of scaled performance.
+
+        Every episode's return is that of the whole episode as the env ran it; the episode cut
+        at the pair budget counts with its full return (collection ran it to its end without
+        storing the extra pairs), so the mean is never dragged down by a partial return.
+        """
+        return float(self.episode_returns.mean())
+
+    @property
+    def mean_length(self) -> float:
+        """Mean complete-episode length in steps."""
+        return float(self.episode_lengths.mean())
+
+    @property
+    def crash_rate(self) -> float:
+        """Fraction of episodes that ended in a crash."""
+        return float(np.mean([ep.crashed for ep in self.episodes]))
+
+    @property
+    def sources(self) -> tuple[str, ...]:
+        """Distinct source policies, in order of first appearance."""
+        return tuple(dict.fromkeys(ep.source for ep in self.episodes))
+
+    def episode_slice(self, index: int) -> slice:
+        """The pairs of episode ``index`` as a slice into the flat arrays."""
+        starts = self._episode_starts()
+        return slice(int(starts[index]), int(starts[index + 1]))
+
+    def _episode_starts(self) -> np.ndarray:
+        # (E+1,) offsets: pairs of episode e are [starts[e], starts[e+1]).
+        counts = np.bincount(self.episode_id, minlength=self.num_episodes)
+        return np.concatenate([[0], np.cumsum(counts)])
+
+
+# -- validation ----------------------------------------------------------------------------------
+def _validate(demos: Demonstrations) -> None:
+    """Check shapes, dtypes, finiteness and episode structure; raise MixgailError on a problem."""
+    for name in ("obs", "actions", "next_obs"):
+        array = getattr(demos, name)
+        if not isinstance(array, np.ndarray) or array.ndim != 2:
+            raise MixgailError(f"demonstrations: {name} must be a 2-D array (N, dim)")
+        if array.dtype != np.float32:
+            object.__setattr__(demos, name, array.astype(np.float32))
+    n = demos.obs.shape[0]
+    if n == 0:
+        raise MixgailError("demonstrations: the dataset holds no pairs")
+    for name in ("actions", "next_obs", "rewards", "terminated", "truncated", "episode_id"):
+        length = np.shape(getattr(demos, name))[0] if np.ndim(getattr(demos, name)) else -1
+        if length != n:
+            raise MixgailError(f"demonstrations: {name} has {length} entries, obs has {n}")
+    if demos.next_obs.shape != demos.obs.shape:
+        raise MixgailError(
+            f"demonstrations: next_obs shape {demos.next_obs.shape} != obs shape {demos.obs.shape}"
+        )
+    object.__setattr__(demos, "rewards", np.asarray(demos.rewards, dtype=np.float32).reshape(n))
+    object.__setattr__(demos, "terminated", np.asarray(demos.terminated, dtype=bool).reshape(n))
+    object.__setattr__(demos, "truncated", np.asarray(demos.truncated, dtype=bool).reshape(n))
+    object.__setattr__(demos, "episode_id", np.asarray(demos.episode_id, dtype=np.int64).reshape(n))
+    object.__setattr__(demos, "episodes", tuple(demos.episodes))
+    for name in ("obs", "actions", "next_obs", "rewards"):
+        if not np.all(np.isfinite(getattr(demos, name))):
+            raise MixgailError(f"demonstrations: {name} contains NaN or inf")
+    if demos.label not in LABELS:
+        raise MixgailError(f"demonstrations: label {demos.label!r} is not one of {LABELS}")
+
+    ids = demos.episode_id
+    num_episodes = len(demos.episodes)
+    # Contiguous episodes 0..E-1 in order: ids never decrease and step by at most one.
+    steps = np.diff(ids)
+    if ids[0] != 0 or np.any((steps != 0) & (steps != 1)) or ids[-1] != num_episodes - 1:
+        raise MixgailError(
+            "demonstrations: episode_id must run 0, 0, ..., 1, ... up to "
+            f"{num_episodes - 1} (one per episode, contiguous)"
+        )
+    ends = np.flatnonzero(np.append(steps != 0, True))  # index of each episode's last pair
+    done = demos.terminated | demos.truncated
+    if not np.all(done[ends]):
+        bad = int(np.flatnonzero(~done[ends])[0])
+        raise MixgailError(f"demonstrations: episode {bad} does not end terminated or truncated")
+    if np.count_nonzero(done) != num_episodes:
+        raise MixgailError("demonstrations: a pair inside an episode is marked terminated/truncated")
+    if np.any(demos.terminated & demos.truncated):
+        raise MixgailError("demonstrations: a pair is both terminated and truncated")
+    counts = np.diff(np.concatenate([[-1], ends]))  # pairs stored per episode
+    for index, (episode, stored) in enumerate(zip(demos.episodes, counts, strict=True)):
+        if episode.label != demos.label:
+            raise MixgailError(
+                f"demonstrations: episode {index} is labelled {episode.label!r}, "
+                f"the dataset {demos.label!r}"
+            )
+        if episode.length < stored or (episode.length != stored and not episode.cut):
+            raise MixgailError(
+                f"demonstrations: episode {index} stores {stored} pairs but has length "
+                f"{episode.length} and is not marked cut"
+            )
+        if episode.cut and not demos.truncated[ends[index]]:
+            raise MixgailError(f"demonstrations: cut episode {index} must end truncated")
+        if not math.isfinite(episode.episode_return):
+            raise MixgailError(f"demonstrations: episode {index} has a non-finite return")
+    # Minari stores T+1 observations per episode: next_obs[t] must be obs[t+1] within it.
+    inner = np.flatnonzero(steps == 0)
+    if not np.array_equal(demos.next_obs[inner], demos.obs[inner + 1]):
+        raise MixgailError("demonstrations: next_obs[t] != obs[t+1] inside an episode")
+
+
+def check_fits_env(demos: Demonstrations, env: str | gym.Env | Any, where: str = "dataset") -> None:
+    """Check that the dataset's observation and action shapes fit ``env``.
+
+    ``env`` is an env id (the env is made to read its spaces), a ``gym.Env``, or a vector env
+    (its ``single_*_space`` is used). An id that differs from the dataset's ``env_id`` is an
+    error too. ``where`` names the file in the message. Raises :class:`MixgailError`.
+    """
+    if isinstance(env, str):
+        from mixgail.envs.make import resolve_env_id
+
+        spec_id = resolve_env_id(env)
+        try:
+            data_id = resolve_env_id(demos.env_id)
+        except MixgailError:  # collected on an env that is not registered here
+            data_id = demos.env_id
+        if spec_id != data_id:
+            raise MixgailError(f"{where}: collected on {demos.env_id}, not on {env}")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            probe = gym.make(spec_id)
+        obs_space, action_space = probe.observation_space, probe.action_space
+        probe.close()
+        name = env
+    else:
+        obs_space = getattr(env, "single_observation_space", None) or env.observation_space
+        action_space = getattr(env, "single_action_space", None) or env.action_space
+        spec = getattr(env, "spec", None)
+        name = spec.id if spec is not None else type(env).__name__
+    if tuple(obs_space.shape) != demos.obs_shape:
+        raise MixgailError(
+            f"{where}: observations have shape {demos.obs_shape} but {name} expects "
+            f"{tuple(obs_space.shape)}"
+        )
+    if tuple(action_space.shape) != demos.action_shape:
+        raise MixgailError(
+            f"{where}: actions have shape {demos.action_shape} but {name} expects "
+            f"{tuple(action_space.shape)}"
+        )
+
+
+# -- saving --------------------------------------------------------------------------------------
+def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: bool = False) -> Path:
+    """Write ``demos`` as a Minari dataset directory at ``path``; returns the path.
+
+    An existing ``path`` is an error unless ``force``; then it is replaced only once the new
+    dataset is completely written (write to a sibling temporary directory, then rename), so an
+    interrupted save never leaves a half-written dataset or destroys the old one.
+    """
+    from minari.data_collector import EpisodeBuffer
+    from minari.dataset.minari_storage import MinariStorage
+
+    target = Path(path)
+    if target.exists() and not force:
+        raise MixgailError(f"{target} already exists (pass --force to overwrite)")
+    if not target.parent.is_dir():
+        raise MixgailError(f"{target.parent} is not a directory")
+    token = uuid.uuid4().hex[:8]
+    # Absolute: Minari's size bookkeeping joins relative paths twice.
+    tmp = target.parent.absolute() / f".{target.name}.tmp-{token}"
+    try:
+        storage = MinariStorage.new(
+            tmp,
+            observation_space=_box(demos.obs_shape),
+            action_space=_box(demos.action_shape),
+            data_format="hdf5",
+        )
+        starts = demos._episode_starts()
+        buffers = []
+        for index in range(demos.num_episodes):
+            lo, hi = int(starts[index]), int(starts[index + 1])
+            # Minari's layout: T+1 observations per episode (the last is the final obs).
+            observations = np.concatenate([demos.obs[lo:hi], demos.next_obs[hi - 1 : hi]])
+            buffers.append(
+                EpisodeBuffer(
+                    id=index,
+                    seed=demos.episodes[index].seed,
+                    observations=observations,
+                    actions=demos.actions[lo:hi],
+                    rewards=demos.rewards[lo:hi],
+                    terminations=demos.terminated[lo:hi],
+                    truncations=demos.truncated[lo:hi],
+                )
+            )
+        storage.update_episodes(buffers)
+        storage.update_episode_metadata([_episode_attrs(ep) for ep in demos.episodes])
+        storage.update_metadata(_dataset_metadata(demos, target.name))
+        _replace(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return target
+
+
+def _box(shape: tuple[int, ...]) -> gym.spaces.Box:
+    return gym.spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
+
+
+def _episode_attrs(episode: EpisodeInfo) -> dict[str, Any]:
+    # HDF5 attributes hold scalars and strings only; "seed" is written by Minari itself.
+    return {
+        "label": episode.label,
+        "return": float(episode.episode_return),
+        "length": int(episode.length),
+        "crashed": bool(episode.crashed),
+        "cut": bool(episode.cut),
+        "source": episode.source,
+        "env_index": int(episode.env_index),
+    }
+
+
+def _dataset_metadata(demos: Demonstrations, name: str) -> dict[str, Any]:
+    from minari import __version__ as minari_version
+
+    env_slug = demos.env_id.split("/")[-1].split("-v")[0] or "env"
+    return {
+        # Keys Minari needs to open the directory with minari.MinariDataset(path).
+        "dataset_id": f"mixgail/{env_slug}-{demos.label}-v0",
+        "minari_version": minari_version,
+        "algorithm_name": ", ".join(demos.sources),
+        "author": {"mixgail"},
+        "description": f"{demos.label} demonstrations on {demos.env_id} ({name})",
+        "mixgail": {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "env_id": demos.env_id,
+            "env_kwargs": demos.env_kwargs,
+            "label": demos.label,
+            "num_pairs": demos.num_pairs,
+            "num_episodes": demos.num_episodes,
+            "obs_shape": list(demos.obs_shape),
+            "action_shape": list(demos.action_shape),
+            "created_by": demos.created_by,
+        },
+    }
+
+
+def _replace(tmp: Path, target: Path) -> None:
+    """Move the finished ``tmp`` to ``target``, replacing an old one only at the last moment."""
+    if not target.exists():
+        os.replace(tmp, target)  # atomic on one filesystem
+        return
+    old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
+    os.replace(target, old)
+    try:
+        os.replace(tmp, target)
+    except BaseException:
+        os.replace(old, target)  # put the old dataset back
+        raise
+    if old.is_dir():
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        old.unlink(missing_ok=True)
+
+
+# -- loading -------------------------------------------------------------------------------------
+def load_demonstrations(
+    path: str | os.PathLike, env: str | gym.Env | Any | None = None
+) -> Demonstrations:
+    """Read and validate a dataset written by :func:`save_demonstrations`.
+
+    Checks, each failing with a one-line :class:`MixgailError` that names ``path``: the path
+    exists and is a mixgail dataset of a supported version; the data file opens (not corrupt or
+    truncated); every episode's arrays have consistent lengths and shapes; no NaN or inf; and,
+    when ``env`` is given (an env id, env or vector env), observation and action shapes fit it.
+    """
+    import h5py
+
+    root = Path(path)
+    if not root.exists():
+        raise MixgailError(f"{root}: dataset not found")
+    if not root.is_dir() or not (root / _METADATA_FILE).is_file():
+        raise MixgailError(f"{root}: not a mixgail dataset (expected a directory with {_METADATA_FILE})")
+    meta = _read_metadata(root)
+    info = meta["mixgail"]
+    obs_shape, action_shape = tuple(info["obs_shape"]), tuple(info["action_shape"])
+    data_file = root / _DATA_FILE
+    if not data_file.is_file():
+        raise MixgailError(f"{root}: data file {_DATA_FILE} is missing")
+    try:
+        with h5py.File(data_file, "r") as handle:
+            episodes, arrays = _read_episodes(handle, int(meta["total_episodes"]), root)
+    except MixgailError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MixgailError(f"{root}: corrupt or truncated data file ({message})") from None
+    obs, actions, next_obs, rewards, terminated, truncated, episode_id = arrays
+    if obs.shape[1:] != obs_shape or actions.shape[1:] != action_shape:
+        raise MixgailError(
+            f"{root}: arrays have shapes {obs.shape[1:]}/{actions.shape[1:]}, metadata says "
+            f"{obs_shape}/{action_shape}"
+        )
+    if obs.shape[0] != int(info["num_pairs"]):
+        raise MixgailError(f"{root}: holds {obs.shape[0]} pairs, metadata says {info['num_pairs']}")
+    try:
+        demos = Demonstrations(
+            obs=obs,
+            actions=actions,
+            next_obs=next_obs,
+            rewards=rewards,
+            terminated=terminated,
+            truncated=truncated,
+            episode_id=episode_id,
+            episodes=tuple(episodes),
+            env_id=str(info["env_id"]),
+            label=str(info["label"]),
+            env_kwargs=dict(info.get("env_kwargs") or {}),
+            created_by=str(info.get("created_by", "")),
+        )
+    except MixgailError as exc:
+        raise MixgailError(f"{root}: {str(exc).removeprefix('demonstrations: ')}") from None
+    if env is not None:
+        check_fits_env(demos, env, where=str(root))
+    return demos
+
+
+def _read_metadata(root: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads((root / _METADATA_FILE).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MixgailError(f"{root}: corrupt {_METADATA_FILE} ({exc})") from None
+    info = meta.get("mixgail") if isinstance(meta, dict) else None
+    if not isinstance(info, dict) or info.get("format") != FORMAT_NAME:
+        raise MixgailError(f"{root}: not a mixgail dataset (no mixgail format marker in {_METADATA_FILE})")
+    version = info.get("format_version")
+    if not isinstance(version, int) or version > FORMAT_VERSION or version < 1:
+        raise MixgailError(
+            f"{root}: dataset format version {version!r} is not supported (this mixgail reads "
+            f"1..{FORMAT_VERSION})"
+        )
+    required = ("env_id", "label", "num_pairs", "obs_shape", "action_shape")
+    missing = [key for key in required if key not in info]
+    if missing or not isinstance(meta.get("total_episodes"), int):
+        raise MixgailError(f"{root}: {_METADATA_FILE} lacks {', '.join(missing) or 'total_episodes'}")
+    return meta
+
+
+def _read_episodes(handle: Any, num_episodes: int, root: Path) -> tuple[list[EpisodeInfo], tuple]:
+    """Read every ``episode_<i>`` group into flat arrays; checks each episode's lengths."""
+    episodes: list[EpisodeInfo] = []
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "act", "next", "rew", "term", "trunc", "id")}
+    if num_episodes < 1:
+        raise MixgailError(f"{root}: the dataset holds no episodes")
+    for index in range(num_episodes):
+        group = handle.get(f"episode_{index}")
+        if group is None:
+            raise MixgailError(f"{root}: episode_{index} is missing from {_DATA_FILE}")
+        observations = np.asarray(group["observations"][()], dtype=np.float32)
+        actions = np.asarray(group["actions"][()], dtype=np.float32)
+        steps = actions.shape[0] if actions.ndim else 0
+        if observations.ndim != 2 or actions.ndim != 2 or observations.shape[0] != steps + 1 or steps < 1:
+            raise MixgailError(
+                f"{root}: episode_{index} has {observations.shape[0] if observations.ndim else 0} "
+                f"observations for {steps} actions (expected actions + 1)"
+            )
+        columns = {}
+        for key in ("rewards", "terminations", "truncations"):
+            column = np.asarray(group[key][()])
+            if column.shape != (steps,):
+                raise MixgailError(f"{root}: episode_{index} {key} has shape {column.shape}, expected ({steps},)")
+            columns[key] = column
+        attrs = group.attrs
+        episodes.append(
+            EpisodeInfo(
+                label=str(attrs["label"]),
+                episode_return=float(attrs["return"]),
+                length=int(attrs["length"]),
+                crashed=bool(attrs["crashed"]),
+                source=str(attrs["source"]),
+                seed=int(attrs["seed"]) if "seed" in attrs else None,
+                cut=bool(attrs["cut"]),
+                env_index=int(attrs.get("env_index", 0)),
+            )
+        )
+        parts["obs"].append(observations[:-1])
+        parts["next"].append(observations[1:])
+        parts["act"].append(actions)
+        parts["rew"].append(columns["rewards"].astype(np.float32))
+        parts["term"].append(columns["terminations"].astype(bool))
+        parts["trunc"].append(columns["truncations"].astype(bool))
+        parts["id"].append(np.full(steps, index, dtype=np.int64))
+    flat = tuple(np.concatenate(parts[k]) for k in ("obs", "act", "next", "rew", "term", "trunc", "id"))
+    return episodes, flat
+
+
+def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False) -> Path:
+    """Copy a dataset into Minari's local store as ``dataset_id`` (``minari.load_dataset(id)``).
+
+    A dataset at any path already is a Minari dataset directory; this places a copy where
+    Minari's id-based tools (``minari list local``, ``minari.load_dataset``) look for it. Returns
+    the new directory. Raises :class:`MixgailError` on a malformed id or an existing id.
+    """
+    from minari.dataset.minari_dataset import parse_dataset_id
+    from minari.namespace import create_namespace, list_local_namespaces
+    from minari.storage.datasets_root_dir import get_dataset_path
+
+    load_demonstrations(path)  # validate before copying
+    try:
+        namespace = parse_dataset_id(dataset_id)[0]
+    except ValueError as exc:
+        raise MixgailError(str(exc).split(". ")[0]) from None
+    destination = Path(get_dataset_path(dataset_id))
+    if destination.exists() and not force:
+        raise MixgailError(f"Minari dataset {dataset_id} already exists at {destination} (pass --force)")
+    if namespace is not None and namespace not in list_local_namespaces():
+        create_namespace(namespace)
+    tmp = destination.parent / f".{destination.name}.tmp-{uuid.uuid4().hex[:8]}"
+    try:
+        shutil.copytree(Path(path), tmp / "data")
+        meta_file = tmp / "data" / _METADATA_FILE
+        meta = json.loads(meta_file.read_text())
+        meta["dataset_id"] = dataset_id
+        meta_file.write_text(json.dumps(meta))
+        _replace(tmp, destination)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return destination
+
+
+def summarize(demos: Demonstrations) -> Mapping[str, Any]:
+    """The figures ``mixgail datasets info`` prints, as a flat dict."""
+    returns = demos.episode_returns
+    return {
+        "pairs": demos.num_pairs,
+        "episodes": demos.num_episodes,
+        "cut episodes": sum(ep.cut for ep in demos.episodes),
+        "label": demos.label,
+        "env": demos.env_id,
+        "obs shape": demos.obs_shape,
+        "action shape": demos.action_shape,
+        "mean return": float(returns.mean()),
+        "min return": float(returns.min()),
+        "max return": float(returns.max()),
+        "mean length": demos.mean_length,
+        "crash rate": demos.crash_rate,
+        "sources": ", ".join(demos.sources),
+        "created by": demos.created_by,
+    }

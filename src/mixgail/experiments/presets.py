@@ -1,0 +1,128 @@
+"""The paper's experiments as presets: which methods, which data sizes, which budget.
+
+Data sizes (state-action pairs) are the paper's, scaled to the env. The paper used two scales:
+TORCS (Tables I-II: GAIL 48,798 expert pairs) and the RC car (Table III: GAIL 4,510). Each env
+has a base, the GAIL expert-pair count it plays the role of:
+
+    mixgail/RCCar-v0   4,510   (the RC car experiment)
+    mixgail/Racing-v0  48,798  (the TORCS experiments)
+    mixgail/Torcs-v0   48,798
+    any other env      4,510
+
+and every count of a table is multiplied by base / (that table's own GAIL count), rounded.
+So Table III on RCCar-v0 uses exactly 4,510 vs 2,255 + 2,255, Table I on Racing-v0 exactly
+48,798 vs 24,588 + 24,339, and Table I on RCCar-v0 4,510 vs 2,272 + 2,249.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from mixgail.errors import MixgailError
+
+PAPER_TORCS_GAIL_PAIRS = 48_798
+PAPER_RC_GAIL_PAIRS = 4_510
+PAPER_MG_EXPERT, PAPER_MG_NEGATIVE = 24_588, 24_339  # Table I's MixGAIL data (TORCS)
+
+ENV_BASE_PAIRS = {
+    "mixgail/RCCar-v0": PAPER_RC_GAIL_PAIRS,
+    "mixgail/Racing-v0": PAPER_TORCS_GAIL_PAIRS,
+    "mixgail/Torcs-v0": PAPER_TORCS_GAIL_PAIRS,
+}
+
+DEFAULT_STEPS = {"mixgail/RCCar-v0": 500_000, "mixgail/Racing-v0": 2_000_000, "mixgail/Torcs-v0": 2_000_000}
+"""Env-step budget per run when ``--steps`` is not given."""
+
+DEFAULT_TRAIN = {
+    # RC car: short episodes, a few thousand demo pairs.
+    "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 10_240, "eval_episodes": 5},
+    "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 4},
+    "mixgail/Torcs-v0": {"num_envs": 2, "rollout_steps": 1024, "eval_every": 40_960, "eval_episodes": 2},
+}
+"""Training defaults per env, merged under each method's own overrides."""
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """One column of a table: a method with its data sizes and config overrides."""
+
+    label: str
+    algo: str
+    expert_pairs: int
+    negative_pairs: int = 0
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def slug(self) -> str:
+        """A directory name for the method."""
+        keep = "".join(c if c.isalnum() else "-" for c in self.label.lower())
+        return "-".join(part for part in keep.split("-") if part)
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    title: str
+    env: str
+    methods: tuple[MethodSpec, ...]
+    steps: int
+
+
+PRESETS = ("table1", "table2", "table3")
+
+
+def _scaled(count: int, scale: float) -> int:
+    return max(1, int(round(count * scale)))
+
+
+def make_preset(name: str, env: str, steps: int | None = None) -> Preset:
+    """The methods of Table I, II or III for ``env`` (see the module docstring for sizes).
+
+    - table1: GAIL (2x the expert pairs) vs MixGAIL with conditional eta decay vs MixGAIL with
+      constant eta vs gradient-affecting MixGAIL (half expert, half negative).
+    - table2: GAIL vs MixGAIL at expert:negative ratios 8:2, 7:3, 5:5, equal total pairs.
+    - table3: GAIL vs MixGAIL with exponential eta decay, both with BC pretraining.
+    """
+    if name not in PRESETS:
+        raise MixgailError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}")
+    base = ENV_BASE_PAIRS.get(env, PAPER_RC_GAIL_PAIRS)
+    budget = int(steps) if steps is not None else DEFAULT_STEPS.get(env, 500_000)
+    if budget <= 0:
+        raise MixgailError(f"steps must be > 0, got {budget}")
+    if name == "table3":
+        scale = base / PAPER_RC_GAIL_PAIRS
+        bc = {"bc_epochs": 50}
+        methods = (
+            MethodSpec("GAIL", "gail", _scaled(PAPER_RC_GAIL_PAIRS, scale), 0, bc),
+            MethodSpec(
+                "MixGAIL", "mixgail", _scaled(PAPER_RC_GAIL_PAIRS / 2, scale), _scaled(PAPER_RC_GAIL_PAIRS / 2, scale),
+                {**bc, "eta_schedule": "exponential"},
+            ),
+        )
+        title = "Table III: GAIL vs MixGAIL (exponential eta decay, BC pretraining)"
+    elif name == "table1":
+        scale = base / PAPER_TORCS_GAIL_PAIRS
+        e, n = _scaled(PAPER_MG_EXPERT, scale), _scaled(PAPER_MG_NEGATIVE, scale)
+        methods = (
+            MethodSpec("GAIL", "gail", _scaled(PAPER_TORCS_GAIL_PAIRS, scale)),
+            MethodSpec("MG (decay)", "mixgail", e, n, {"eta_schedule": "conditional"}),
+            MethodSpec("MG (const)", "mixgail", e, n, {"eta_schedule": "constant"}),
+            MethodSpec("Gradient", "mixgail-gradient", e, n, {"eta_schedule": "exponential"}),
+        )
+        title = "Table I: GAIL vs MixGAIL (decay / const) vs gradient-affecting MixGAIL"
+    else:
+        scale = base / PAPER_TORCS_GAIL_PAIRS
+        total = _scaled(PAPER_MG_EXPERT + PAPER_MG_NEGATIVE, scale)
+        methods = [MethodSpec("GAIL", "gail", _scaled(PAPER_TORCS_GAIL_PAIRS, scale))]
+        for expert_share, negative_share in ((8, 2), (7, 3), (5, 5)):
+            e = int(round(total * expert_share / 10))
+            methods.append(
+                MethodSpec(f"{expert_share}:{negative_share}", "mixgail", e, total - e, {"eta_schedule": "conditional"})
+            )
+        methods = tuple(methods)
+        title = "Table II: MixGAIL at expert:negative ratios 8:2, 7:3, 5:5 (equal total pairs)"
+    return Preset(name=name, title=f"{title} on {env}", env=env, methods=methods, steps=budget)
+
+NEGATIVE_TRAIN_STEPS = {"mixgail/RCCar-v0": 60_000, "mixgail/Racing-v0": 300_000, "mixgail/Torcs-v0": 300_000}
+"""Budget of the short PPO run whose under-trained checkpoints drive the negative demos."""

@@ -1,0 +1,61 @@
+"""Multi-layer perceptrons with orthogonal initialisation.
+
+Orthogonal weights (gain sqrt(2) on hidden layers, a chosen gain on the output) and zero biases
+are the initialisation that on-policy methods are tuned for (PPO/TRPO implementation studies);
+a small output gain (0.01) for the actor mean keeps the initial policy near the centre of the
+action range.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+
+def mlp(
+    in_dim: int,
+    out_dim: int,
+    hidden: Sequence[int] = (64, 64),
+    activation: type[nn.Module] = nn.Tanh,
+    out_gain: float = 1.0,
+) -> nn.Sequential:
+    """A fully connected network ``in_dim -> hidden... -> out_dim`` (linear output).
+
+    Args:
+        in_dim: input features D; the network maps (B, D) -> (B, out_dim).
+        out_dim: output features.
+        hidden: widths of the hidden layers (empty: a single linear layer).
+        activation: module class applied after every hidden layer.
+        out_gain: orthogonal-init gain of the output layer.
+    """
+    layers: list[nn.Module] = []
+    last = in_dim
+    for width in hidden:
+        layer = nn.Linear(last, int(width))
+        nn.init.orthogonal_(layer.weight, gain=float(torch.sqrt(torch.tensor(2.0))))
+        nn.init.zeros_(layer.bias)
+        layers += [layer, activation()]
+        last = int(width)
+    head = nn.Linear(last, out_dim)
+    nn.init.orthogonal_(head.weight, gain=out_gain)
+    nn.init.zeros_(head.bias)
+    layers.append(head)
+    return nn.Sequential(*layers)
+
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+"""Activation names accepted in configs and stored in checkpoints."""
+
+
+def activation_by_name(name: str) -> type[nn.Module]:
+    """Look up an activation class by its config name (``tanh``, ``relu``, ``elu``)."""
+    from mixgail.errors import MixgailError
+
+    try:
+        return ACTIVATIONS[name]
+    except KeyError:
+        raise MixgailError(
+            f"unknown activation {name!r}; choose one of {', '.join(ACTIVATIONS)}"
+        ) from None

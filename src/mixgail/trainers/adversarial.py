@@ -1,0 +1,472 @@
+"""The adversarial imitation loop: GAIL, MixGAIL and gradient-affecting MixGAIL (Algorithm 1).
+
+One iteration reads top to bottom like the paper's Algorithm 1, each step a small function:
+
+    rollout  ->  discriminator step (line 3)  ->  rewards (eq. 10: -log D, CoR)
+             ->  advantages per critic head (GAE)  ->  A = A_D + eta * A_C
+             ->  TRPO step (line 4)  ->  critic fits (V_D, V_C; eq. 11)
+             ->  eta schedule (line 5; eqs. 12-13)  ->  log / evaluate / checkpoint
+
+The methods differ only in their reward terms and discriminator loss:
+
+- ``gail``: terms (gail,), plain discriminator loss.
+- ``mixgail``: terms (gail, cor), plain discriminator loss, CoR weighted by eta.
+- ``mixgail-gradient``: terms (gail,), the negative demonstrations enter the discriminator's
+  loss with weight eta (eqs. 15-16).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mixgail.algos.advantage import gae
+from mixgail.algos.bc import bc_pretrain
+from mixgail.algos.critic_fit import fit_critic
+from mixgail.algos.eta import next_eta
+from mixgail.algos.trpo import TRPOConfig, trpo_step
+from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from mixgail.data.buffer import RolloutBatch
+from mixgail.data.demonstrations import Demonstrations, check_fits_env
+from mixgail.data.rollout import RolloutState, collect_rollout
+from mixgail.envs.make import make_vec_env
+from mixgail.errors import MixgailError
+from mixgail.evaluation import evaluate
+from mixgail.logging import RunLogger
+from mixgail.nets.critic import MultiHeadCritic
+from mixgail.nets.discriminator import Discriminator
+from mixgail.nets.policy import Policy
+from mixgail.rewards.constraint import ConstraintReward
+from mixgail.rewards.gail import (
+    discriminator_loss,
+    discriminator_stats,
+    gail_reward,
+    gradient_affecting_loss,
+)
+from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
+from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.scaling import PerformanceScale
+
+CHECKPOINT_KIND = "adversarial-run"
+CHECKPOINT_FILE = "checkpoint.pt"
+
+
+def _t(x: np.ndarray) -> torch.Tensor:
+    return torch.as_tensor(x, dtype=torch.float32)
+
+
+class AdversarialTrainer:
+    """Runs one adversarial imitation method on one env with one seed.
+
+    Args:
+        config: the resolved :class:`AdversarialConfig`.
+        expert: expert demonstrations (tau_E).
+        negative: negative demonstrations (tau_N), required by mixgail / mixgail-gradient.
+        out_dir: run directory (config.json, progress.csv, TensorBoard, checkpoints); None keeps
+            everything in memory (tests, notebooks).
+    """
+
+    def __init__(
+        self,
+        config: AdversarialConfig,
+        expert: Demonstrations,
+        negative: Demonstrations | None = None,
+        out_dir: str | os.PathLike | None = None,
+    ) -> None:
+        config.validate()
+        self.config = config
+        if config.uses_negative and negative is None:
+            raise MixgailError(f"{config.algo} needs a negative dataset (--negative PATH)")
+        if expert.label != "expert":
+            raise MixgailError(f"the expert dataset is labelled {expert.label!r}, not 'expert'")
+        if negative is not None and negative.label != "negative":
+            raise MixgailError(f"the negative dataset is labelled {negative.label!r}, not 'negative'")
+        if negative is not None and negative.env_id != expert.env_id:
+            raise MixgailError(
+                f"expert data comes from {expert.env_id} but negative data from {negative.env_id}"
+            )
+        self.expert = expert
+        self.negative = negative if config.uses_negative else None
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+
+        torch.set_num_threads(config.torch_threads)
+        seed_everything(config.seed)
+        self.env = make_vec_env(config.env, config.num_envs, **config.env_kwargs)
+        check_fits_env(expert, self.env, where="expert dataset")
+        if self.negative is not None:
+            check_fits_env(self.negative, self.env, where="negative dataset")
+
+        obs_space, act_space = self.env.single_observation_space, self.env.single_action_space
+        self.policy = Policy.for_env(
+            config.env, obs_space, act_space, hidden=config.policy_hidden, log_std_init=config.log_std_init
+        )
+        self.critic = MultiHeadCritic(self.policy.obs_dim, config.reward_terms, hidden=config.critic_hidden)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+        self.disc = Discriminator(self.policy.obs_dim, self.policy.act_dim, hidden=config.disc_hidden)
+        demo_states = expert.states if self.negative is None else np.concatenate([expert.states, self.negative.states])
+        self.disc.set_state_stats(_t(demo_states.mean(0)), _t(demo_states.std(0)))
+        self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr)
+        self.trpo = TRPOConfig(max_kl=config.max_kl, damping=config.damping, entropy_coef=config.entropy_coef)
+
+        # Demonstrations in the forms the loop consumes.
+        self.expert_obs = _t(expert.obs)
+        self.expert_actions = _t(self.policy.to_actor(expert.actions)).clamp(-1, 1)
+        if self.negative is not None:
+            self.negative_obs = _t(self.negative.obs)
+            self.negative_actions = _t(self.policy.to_actor(self.negative.actions)).clamp(-1, 1)
+        self.cor = (
+            ConstraintReward(
+                expert.states, self.negative.states, alpha=config.alpha, form=config.cor_form,
+                method=config.cor_method, seed=config.seed,
+            )
+            if config.algo == "mixgail"
+            else None
+        )
+
+        # Loop state (all of it goes into the checkpoint).
+        self.eta = float(config.eta0) if config.algo != "gail" else 0.0
+        self.iteration = 0
+        self.env_steps = 0
+        self.next_eval = 0
+        self.prev_initial_values: dict[str, float] | None = None
+        self.disc_gen = torch.Generator().manual_seed(config.seed + 1)
+        self.critic_gen = torch.Generator().manual_seed(config.seed + 2)
+        self.rollout = RolloutState.start(self.env, seed=config.seed)
+        # Initial states s0 for the conditional eta rule (eqs. 12-13): first observations of a
+        # fixed set of episodes (reset only; the env is stepped in the rollout alone).
+        self.initial_obs = self._initial_observations(64)
+        self.scale = PerformanceScale.for_run(config.env, expert, config.env_kwargs, seed=config.seed)
+        self.logger: RunLogger | None = None
+        self.elapsed = 0.0
+
+    # ------------------------------------------------------------------ the loop
+    def train(self) -> dict[str, float]:
+        """Run until ``config.steps`` env steps; returns the last evaluation's stats."""
+        self._open_logger()
+        if self.iteration == 0 and self.env_steps == 0:
+            if self.config.bc_epochs > 0:
+                bc_pretrain(self.policy, self.expert, epochs=self.config.bc_epochs, seed=self.config.seed)
+            self._log(self._evaluate(), {})
+        last: dict[str, float] = {}
+        while self.env_steps < self.config.steps:
+            started = time.perf_counter()
+            stats = self.iterate()
+            self.elapsed += time.perf_counter() - started
+            stats["time/sps"] = self.config.iteration_steps / max(time.perf_counter() - started, 1e-9)
+            evaluation: dict[str, float] = {}
+            if self.env_steps >= self.next_eval or self.env_steps >= self.config.steps:
+                evaluation = self._evaluate()
+                last = evaluation
+            self._log(evaluation, stats)
+            if self.iteration % self.config.checkpoint_every == 0 or self.env_steps >= self.config.steps:
+                self.save_checkpoint()
+        self._finish()
+        return last
+
+    def iterate(self) -> dict[str, float]:
+        """One iteration of Algorithm 1; returns its flat stats dict."""
+        cfg = self.config
+        batch = collect_rollout(self.env, self.policy, cfg.rollout_steps, self.rollout)
+        self.env_steps += batch.size
+        self.iteration += 1
+        if self.will_checkpoint and not self._env_has_state:
+            # An env whose state cannot be saved is reset at every checkpoint instead, in the
+            # uninterrupted run and in a resumed one alike, so that --resume continues exactly.
+            # The episodes cut here are truncations: they bootstrap from next_obs (GAE).
+            batch.truncated[-1] |= ~batch.terminated[-1]
+        flat = batch.flat()
+        obs, next_obs = _t(flat.obs), _t(flat.next_obs)
+        policy_actions = _t(self.policy.to_actor(flat.env_actions)).clamp(-1, 1)
+
+        stats = batch.episode_stats()
+        stats.update(self.update_discriminator(obs, policy_actions))  # line 3: D_i -> D_{i+1}
+        stats.update(self.add_rewards(batch, obs, policy_actions))  # eq. 10, with D_{i+1}
+
+        obs_norm = self.policy.normalizer(obs)
+        next_obs_norm = self.policy.normalizer(next_obs)
+        advantages, returns = self.advantages(batch, obs_norm, next_obs_norm)
+        combined = advantages["gail"] + (self.eta * advantages["cor"] if "cor" in advantages else 0.0)
+
+        actions = _t(flat.actions)
+        with torch.no_grad():
+            old_log_prob = self.policy.actor.log_prob(obs_norm, actions)
+        stats.update(trpo_step(self.policy.actor, obs_norm, actions, combined, old_log_prob, self.trpo))
+        stats.update(
+            fit_critic(
+                self.critic, obs_norm, returns, self.critic_opt, cfg.critic_epochs, cfg.critic_minibatch,
+                generator=self.critic_gen,
+            )
+        )
+        stats.update(self.update_eta())
+        if self.will_checkpoint and not self._env_has_state:
+            self._reset_env_at_checkpoint()
+        return stats
+
+    @property
+    def will_checkpoint(self) -> bool:
+        """Whether the current iteration ends with a checkpoint."""
+        return self.iteration % self.config.checkpoint_every == 0 or self.env_steps >= self.config.steps
+
+    @property
+    def _env_has_state(self) -> bool:
+        return hasattr(self.env, "get_state") and hasattr(self.env, "set_state")
+
+    def _reset_env_at_checkpoint(self) -> None:
+        generator = self.rollout.generator
+        env_steps = self.rollout.env_steps
+        self.rollout = RolloutState.start(self.env, seed=self.config.seed + 7919 * self.iteration, generator=generator)
+        self.rollout.env_steps = env_steps
+
+    # ------------------------------------------------------------------ the steps
+    def update_discriminator(self, policy_obs: torch.Tensor, policy_actions: torch.Tensor) -> dict[str, float]:
+        """Algorithm 1 line 3 (or eq. 16 for mixgail-gradient): ``disc_epochs`` passes over the
+        policy batch, each minibatch against an expert (and negative) minibatch of equal size."""
+        cfg = self.config
+        n = len(policy_obs)
+        size = min(cfg.disc_minibatch, n)
+        for _ in range(cfg.disc_epochs):
+            order = torch.randperm(n, generator=self.disc_gen)
+            for start in range(0, n - size + 1, size):
+                idx = order[start : start + size]
+                e_idx = torch.randint(len(self.expert_obs), (size,), generator=self.disc_gen)
+                logits_p = self.disc(policy_obs[idx], policy_actions[idx])
+                logits_e = self.disc(self.expert_obs[e_idx], self.expert_actions[e_idx])
+                if cfg.algo == "mixgail-gradient":
+                    n_idx = torch.randint(len(self.negative_obs), (size,), generator=self.disc_gen)
+                    logits_n = self.disc(self.negative_obs[n_idx], self.negative_actions[n_idx])
+                    loss = gradient_affecting_loss(logits_p, logits_e, logits_n, self.eta)
+                else:
+                    loss = discriminator_loss(logits_p, logits_e)
+                self.disc_opt.zero_grad()
+                loss.backward()
+                self.disc_opt.step()
+        with torch.no_grad():
+            e_idx = torch.randint(len(self.expert_obs), (min(n, 4096),), generator=self.disc_gen)
+            return discriminator_stats(
+                self.disc(policy_obs, policy_actions), self.disc(self.expert_obs[e_idx], self.expert_actions[e_idx])
+            )
+
+    def add_rewards(self, batch: RolloutBatch, obs: torch.Tensor, actions: torch.Tensor) -> dict[str, float]:
+        """The reward terms, an explicit step before the advantages (eq. 10)."""
+        with torch.no_grad():
+            r_gail = gail_reward(self.disc(obs, actions), self.config.reward_form).numpy()
+        batch.add_reward("gail", r_gail)
+        stats = {"reward/gail_mean": float(r_gail.mean()), "reward/cor_mean": math.nan, "eta": self.eta}
+        if self.cor is not None:
+            r_cor = self.cor(obs.numpy()).astype(np.float32)
+            batch.add_reward("cor", r_cor)
+            stats["reward/cor_mean"] = float(r_cor.mean())
+        return stats
+
+    def advantages(
+        self, batch: RolloutBatch, obs_norm: torch.Tensor, next_obs_norm: torch.Tensor
+    ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """GAE per critic head (each term with its own critic: V_D, V_C; eq. 11)."""
+        shape = (batch.num_steps, batch.num_envs)
+        with torch.no_grad():
+            values = self.critic(obs_norm)
+            next_values = self.critic(next_obs_norm)
+        advantages, returns = {}, {}
+        for name in self.config.reward_terms:
+            adv, ret = gae(
+                batch.rewards[name], values[name].numpy().reshape(shape), next_values[name].numpy().reshape(shape),
+                batch.terminated, batch.truncated, self.config.gamma, self.config.lam,
+            )
+            advantages[name], returns[name] = _t(adv.reshape(-1)), _t(ret.reshape(-1))
+        return advantages, returns
+
+    def update_eta(self) -> dict[str, float]:
+        """Algorithm 1 line 5: the eta schedule, once per policy step."""
+        cfg = self.config
+        stats: dict[str, float] = {}
+        if cfg.algo == "gail":
+            return stats
+        dv_gail = dv_cor = None
+        if cfg.eta_schedule == "conditional" and "cor" in cfg.reward_terms:
+            with torch.no_grad():
+                values = self.critic(self.policy.normalizer(_t(self.initial_obs)))
+            now = {name: float(v.mean()) for name, v in values.items()}
+            if self.prev_initial_values is not None:
+                dv_gail = now["gail"] - self.prev_initial_values["gail"]
+                dv_cor = now["cor"] - self.prev_initial_values["cor"]
+                stats.update({"eta/delta_v_gail": dv_gail, "eta/delta_v_cor": dv_cor})
+            self.prev_initial_values = now
+            if dv_gail is None:
+                return stats
+        schedule = cfg.eta_schedule if cfg.algo == "mixgail" or cfg.eta_schedule != "conditional" else "exponential"
+        self.eta = next_eta(self.eta, str(schedule), cfg.eta_decay, dv_gail, dv_cor)
+        return stats
+
+    # ------------------------------------------------------------------ evaluation / logging
+    def _initial_observations(self, count: int) -> np.ndarray:
+        env = make_vec_env(self.config.env, count, **self.config.env_kwargs)
+        try:
+            obs, _ = env.reset(seed=self.config.seed + 50_000)
+        finally:
+            env.close()
+        return np.asarray(obs, dtype=np.float32)
+
+    def _evaluate(self) -> dict[str, float]:
+        cfg = self.config
+        while self.next_eval <= self.env_steps:
+            self.next_eval += cfg.eval_every
+        result = evaluate(
+            cfg.env, self.policy, episodes=cfg.eval_episodes, seed=cfg.seed + 100_000, env_kwargs=cfg.env_kwargs
+        )
+        ret = float(result["return_mean"])
+        out = {"eval_return": ret, "scaled_performance": self.scale(ret)}
+        for key, value in result.items():
+            if key != "return_mean" and isinstance(value, (int, float)):
+                out[f"eval/{key}"] = float(value)
+        return out
+
+    def _open_logger(self) -> None:
+        if self.out_dir is None or self.logger is not None:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        config = {**self.config.to_dict(), "performance_scale": self.scale.to_dict()}
+        atomic_write_text(self.out_dir / "config.json", json.dumps(config, indent=2) + "\n")
+        self.logger = RunLogger(self.out_dir)
+
+    def _log(self, evaluation: dict[str, float], stats: dict[str, float]) -> None:
+        if self.logger is None:
+            return
+        row = {
+            "env_steps": float(self.env_steps), "iteration": float(self.iteration),
+            "eval_return": math.nan, "scaled_performance": math.nan, "eta": self.eta,
+            "disc/expert_acc": math.nan, "disc/policy_acc": math.nan, "reward/cor_mean": math.nan,
+            "policy/kl": math.nan, "time/sps": math.nan, "time/elapsed": self.elapsed,
+        }
+        row.update(stats)
+        row.update(evaluation)
+        self.logger.log(row, step=self.env_steps)
+
+    def _finish(self) -> None:
+        if self.out_dir is not None:
+            self.policy.save(self.out_dir / "policy.pt", metadata={"env_steps": self.env_steps, "algo": self.config.algo})
+        if self.logger is not None:
+            self.logger.close()
+            self.logger = None
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue the run bit-for-bit (weights-only loadable)."""
+        env_state = self.env.get_state() if self._env_has_state else None
+        return {
+            "kind": CHECKPOINT_KIND,
+            "config": self.config.to_dict(),
+            "policy": self.policy.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "disc": self.disc.state_dict(),
+            "disc_opt": self.disc_opt.state_dict(),
+            "eta": self.eta,
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "next_eval": self.next_eval,
+            "elapsed": self.elapsed,
+            "prev_initial_values": self.prev_initial_values,
+            "rng": get_rng_state(),
+            "disc_gen": self.disc_gen.get_state(),
+            "critic_gen": self.critic_gen.get_state(),
+            "rollout": {
+                "obs": _t(self.rollout.obs),
+                "episode_return": torch.as_tensor(self.rollout.episode_return),
+                "episode_length": torch.as_tensor(self.rollout.episode_length),
+                "generator": self.rollout.generator.get_state() if self.rollout.generator is not None else None,
+                "env_steps": self.rollout.env_steps,
+            },
+            "env_state": env_state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.disc.load_state_dict(state["disc"])
+        self.disc_opt.load_state_dict(state["disc_opt"])
+        self.eta = float(state["eta"])
+        self.iteration = int(state["iteration"])
+        self.env_steps = int(state["env_steps"])
+        self.next_eval = int(state["next_eval"])
+        self.elapsed = float(state["elapsed"])
+        self.prev_initial_values = state["prev_initial_values"]
+        set_rng_state(state["rng"])
+        self.disc_gen.set_state(state["disc_gen"])
+        self.critic_gen.set_state(state["critic_gen"])
+        roll = state["rollout"]
+        self.rollout.obs = roll["obs"].numpy().copy()
+        self.rollout.episode_return = roll["episode_return"].numpy().copy()
+        self.rollout.episode_length = roll["episode_length"].numpy().copy()
+        if roll["generator"] is not None and self.rollout.generator is not None:
+            self.rollout.generator.set_state(roll["generator"])
+        self.rollout.env_steps = int(roll["env_steps"])
+        if state.get("env_state") is not None:
+            if not self._env_has_state:
+                raise MixgailError("the checkpoint holds an env state but this env cannot restore one")
+            self.env.set_state(state["env_state"])
+        else:  # the env was reset at the checkpoint (see iterate); do the same reset again
+            self.env.reset(seed=self.config.seed + 7919 * self.iteration)
+
+    def save_checkpoint(self) -> None:
+        if self.out_dir is not None:
+            save_checkpoint(self.out_dir / CHECKPOINT_FILE, self.state_dict())
+
+    def resume(self) -> None:
+        """Continue from ``out_dir/checkpoint.pt``; progress rows after it are dropped."""
+        if self.out_dir is None:
+            raise MixgailError("resume needs an output directory")
+        path = self.out_dir / CHECKPOINT_FILE
+        if not path.exists():
+            raise MixgailError(f"nothing to resume: {path} does not exist")
+        state = load_checkpoint(path, kind=CHECKPOINT_KIND)
+        saved = AdversarialConfig.from_dict(state["config"])
+        if saved.to_dict() != {**self.config.to_dict(), "steps": saved.steps}:
+            raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
+        self.load_state_dict(state)
+        _truncate_progress(self.out_dir / "progress.csv", self.env_steps)
+        self.logger = RunLogger(self.out_dir, append=True)
+
+
+def _truncate_progress(path: Path, env_steps: int) -> None:
+    """Drop rows logged after the checkpoint (they will be logged again), atomically."""
+    if not path.exists():
+        return
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return
+    header, body = rows[0], rows[1:]
+    col = header.index("env_steps")
+    kept = [r for r in body if float(r[col]) <= env_steps]
+    import io
+
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(header)
+    writer.writerows(kept)
+    atomic_write_text(path, buf.getvalue())
+
+
+def train_adversarial(config: AdversarialConfig, out_dir: str | os.PathLike, resume: bool = False) -> dict[str, float]:
+    """Load the datasets named in ``config`` and run (or resume) the method into ``out_dir``."""
+    from mixgail.data.demonstrations import load_demonstrations
+
+    if not config.expert:
+        raise MixgailError("an expert dataset is required (--expert PATH)")
+    if config.uses_negative and not config.negative:
+        raise MixgailError(f"{config.algo} needs a negative dataset (--negative PATH)")
+    expert = load_demonstrations(config.expert, env=config.env)
+    negative = load_demonstrations(config.negative, env=config.env) if config.uses_negative else None
+    trainer = AdversarialTrainer(config, expert, negative, out_dir)
+    if resume:
+        trainer.resume()
+    return trainer.train()

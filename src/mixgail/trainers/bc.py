@@ -1,0 +1,196 @@
+"""A behaviour-cloning run: ``mixgail train --algo bc --env ID --expert PATH --steps N --out DIR``.
+
+BC never steps the env to learn, so its budget ``steps`` counts *gradient steps* (minibatches
+of the expert data), and every progress row has ``env_steps = 0``. The policy is evaluated on
+the true reward every ``eval_every`` gradient steps (and before the first one) with
+:func:`mixgail.evaluation.evaluate`; the run directory gets
+
+- ``config.json``: the resolved :class:`BCConfig` plus the performance scale used;
+- ``progress.csv``: ``bc_steps, env_steps, bc/loss, bc/nll, bc/entropy, bc/mse, bc/std,
+  eval_return, scaled_performance, eval/*, time/*`` (one row per evaluation; ``bc/*`` are
+  means over the gradient steps since the previous row, the first row's over the whole data);
+- ``tb/``: the same scalars for TensorBoard, at ``step = bc_steps``;
+- ``policy.pt``: the final policy, loadable with ``Policy.load``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mixgail.algos.bc import (
+    DEFAULT_ENT_COEF,
+    DEFAULT_MIN_LOG_STD,
+    bc_step,
+    evaluate_bc_loss,
+    make_bc_optimizer,
+    minibatches,
+    prepare_bc_data,
+)
+from mixgail.data.demonstrations import Demonstrations, load_demonstrations
+from mixgail.errors import MixgailError
+from mixgail.evaluation import evaluate
+from mixgail.logging import RunLogger, write_config
+from mixgail.nets.policy import Policy
+from mixgail.seeding import seed_everything
+
+BC_COLUMNS = ["bc_steps", "env_steps", "bc/loss", "bc/nll", "bc/entropy", "bc/mse", "bc/std",
+              "eval_return", "scaled_performance"]  # fmt: skip
+"""The first columns of a BC run's progress.csv, in order."""
+
+
+@dataclass
+class BCConfig:
+    """Hyperparameters of a behaviour-cloning run (each docstring is the option's help)."""
+
+    env: str = "mixgail/RCCar-v0"
+    """Gymnasium env id (the dataset must fit its spaces)."""
+    expert: str = ""
+    """Path of the expert dataset."""
+    steps: int = 10_000
+    """Gradient steps (minibatches); BC takes no env steps to learn."""
+    seed: int = 0
+    """Seed of the network initialisation, minibatch order and evaluation envs."""
+    batch_size: int = 256
+    """Pairs per gradient step."""
+    lr: float = 3e-4
+    """Adam learning rate."""
+    ent_coef: float = DEFAULT_ENT_COEF
+    """Weight of the entropy bonus in the BC loss."""
+    min_log_std: float = DEFAULT_MIN_LOG_STD
+    """Floor on the actor's log-std (keeps exploration for any RL that follows)."""
+    policy_hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of the actor."""
+    log_std_init: float = -0.5
+    """Initial log-std of the Gaussian actor."""
+    eval_every: int = 1_000
+    """Evaluate on the true reward every this many gradient steps."""
+    eval_episodes: int = 5
+    """Episodes per evaluation (deterministic policy)."""
+    torch_threads: int = 1
+    """torch.set_num_threads for this run."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for the env constructor."""
+
+    def __post_init__(self) -> None:
+        self.policy_hidden = tuple(int(h) for h in self.policy_hidden)
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`MixgailError` (one line) for an invalid value."""
+        for name in ("steps", "batch_size", "eval_every", "eval_episodes", "torch_threads"):
+            if int(getattr(self, name)) < 1:
+                raise MixgailError(f"{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise MixgailError(f"lr must be > 0, got {self.lr}")
+        if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
+            raise MixgailError(f"ent-coef must be >= 0, got {self.ent_coef}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values for config.json."""
+        d = dataclasses.asdict(self)
+        d["policy_hidden"] = list(self.policy_hidden)
+        return {"algo": "bc", **d}
+
+
+def train_bc(
+    config: BCConfig, out_dir: str | os.PathLike | None, expert: Demonstrations | None = None
+) -> tuple[Policy, dict[str, float]]:
+    """Behaviour-clone a fresh policy on the expert data; write the run into ``out_dir``.
+
+    Args:
+        config: the run's configuration.
+        out_dir: run directory (created); None writes nothing (tests, notebooks).
+        expert: the dataset, if already loaded; otherwise read from ``config.expert`` (and
+            checked against the env's spaces).
+
+    Returns:
+        The trained policy and the last progress row.
+    """
+    from mixgail.envs.make import make_vec_env, resolve_env_id
+    from mixgail.trainers.scaling import PerformanceScale
+
+    config.validate()
+    config.env = resolve_env_id(config.env)
+    torch.set_num_threads(config.torch_threads)
+    seed_everything(config.seed)
+    probe = make_vec_env(config.env, 1, **config.env_kwargs)
+    try:
+        if expert is None:
+            if not config.expert:
+                raise MixgailError("behaviour cloning needs an expert dataset (--expert PATH)")
+            expert = load_demonstrations(config.expert, env=probe)
+        if expert.label != "expert":
+            raise MixgailError(f"{config.expert or 'the dataset'} is labelled {expert.label!r}, not 'expert'")
+        policy = Policy.for_env(
+            config.env, probe.single_observation_space, probe.single_action_space,
+            hidden=config.policy_hidden, log_std_init=config.log_std_init,
+        )  # fmt: skip
+    finally:
+        probe.close()
+    scale = PerformanceScale.for_run(config.env, expert, config.env_kwargs, seed=config.seed)
+
+    logger = None
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        write_config(out / "config.json", {**config.to_dict(), "performance_scale": scale.to_dict()})
+        logger = RunLogger(out, columns=list(BC_COLUMNS))
+
+    obs_norm, actions = prepare_bc_data(policy, expert)  # fits the normaliser on s_E
+    policy.normalizer.frozen = True  # BC learns from fixed statistics; evaluation freezes anyway
+    optimizer = make_bc_optimizer(policy, config.lr)
+    batches = minibatches(expert.num_pairs, config.batch_size, torch.Generator().manual_seed(config.seed))
+
+    def evaluation() -> dict[str, float]:
+        result = evaluate(
+            config.env, policy, episodes=config.eval_episodes, seed=config.seed + 100_000,
+            env_kwargs=config.env_kwargs,
+        )  # fmt: skip
+        ret = float(result["return_mean"])
+        row = {"eval_return": ret, "scaled_performance": float(scale(ret))}
+        for key, value in result.items():
+            if key != "return_mean" and isinstance(value, (int, float)) and not isinstance(value, bool):
+                row[f"eval/{key}"] = float(value)
+        return row
+
+    started = time.perf_counter()
+    last = _row(0, evaluate_bc_loss(policy, obs_norm, actions, config.ent_coef), evaluation(), started)
+    if logger is not None:
+        logger.log(last, step=0)
+    window: list[dict[str, float]] = []
+    for step in range(1, config.steps + 1):
+        index = next(batches)
+        window.append(bc_step(policy, optimizer, obs_norm[index], actions[index],
+                              config.ent_coef, config.min_log_std))  # fmt: skip
+        if step % config.eval_every == 0 or step == config.steps:
+            means = {k: float(np.mean([w[k] for w in window])) for k in window[0]}
+            window = []
+            last = _row(step, means, evaluation(), started)
+            if logger is not None:
+                logger.log(last, step=step)
+    if out_dir is not None:
+        policy.save(Path(out_dir) / "policy.pt", metadata={"env_steps": 0, "bc_steps": config.steps, "algo": "bc"})
+    if logger is not None:
+        logger.close()
+    return policy, last
+
+
+def _row(step: int, loss_stats: dict[str, float], evaluation: dict[str, float], started: float) -> dict[str, float]:
+    elapsed = time.perf_counter() - started
+    return {
+        "bc_steps": float(step),
+        "env_steps": 0.0,
+        **loss_stats,
+        **evaluation,
+        "time/elapsed": elapsed,
+        "time/bc_steps_per_s": step / elapsed if elapsed > 0 else math.nan,
+    }

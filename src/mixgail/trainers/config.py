@@ -1,0 +1,171 @@
+"""The configuration of an adversarial imitation run (GAIL, MixGAIL, gradient-affecting MixGAIL).
+
+Every hyperparameter is a field with a one-line docstring; the resolved config is written to
+``config.json`` next to the results, so that reports read files, not code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from mixgail.algos.eta import ETA_SCHEDULES, validate_eta
+from mixgail.errors import MixgailError
+from mixgail.rewards.constraint import FORMS as COR_FORMS
+from mixgail.rewards.gail import REWARD_FORMS
+
+ALGOS = ("gail", "mixgail", "mixgail-gradient")
+
+
+@dataclass
+class AdversarialConfig:
+    """Hyperparameters of :class:`mixgail.trainers.adversarial.AdversarialTrainer`."""
+
+    algo: str = "mixgail"
+    """gail | mixgail | mixgail-gradient."""
+    label: str = ""
+    """The method's name in reports (e.g. "MG (decay)"); default: the algo."""
+    env: str = "mixgail/RCCar-v0"
+    """Gymnasium env id."""
+    steps: int = 500_000
+    """Budget in env steps (summed over the vector env's sub-envs)."""
+    seed: int = 0
+    """Seed of everything (envs, networks, sampling)."""
+    eta0: float = 1.0
+    """Initial weight eta of the CoR term (mixgail) or of the negative term (mixgail-gradient)."""
+    eta_schedule: str | None = None
+    """constant | exponential | conditional (default: conditional for mixgail, exponential for
+    mixgail-gradient, as in the paper's TORCS experiments)."""
+    eta_decay: float = 0.98
+    """epsilon: eta <- epsilon * eta when the schedule decays."""
+    alpha: float = 1.0
+    """Sharpness of CoR's Student-t kernel (> 0)."""
+    cor_form: str = "kernel-ratio"
+    """CoR form: kernel-ratio (default reconstruction) | pairwise | nearest."""
+    cor_method: str = "exact"
+    """How CoR is computed (exact)."""
+    reward_form: str = "-logD"
+    """Policy reward from D: -logD (paper) | log(1-D) | logit."""
+    bc_epochs: int = 0
+    """Behaviour-cloning pretraining epochs on the expert data before the adversarial loop."""
+    num_envs: int = 16
+    """Parallel sub-envs B of the batched env."""
+    rollout_steps: int = 128
+    """Steps per sub-env per iteration (T); an iteration collects T * B env steps."""
+    gamma: float = 0.99
+    """Discount."""
+    lam: float = 0.95
+    """GAE lambda (both critics)."""
+    policy_hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of the actor."""
+    log_std_init: float = -0.5
+    """Initial log-std of the Gaussian actor."""
+    critic_hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of each critic head (V_D, V_C)."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critics."""
+    critic_epochs: int = 5
+    """Critic regression epochs per iteration."""
+    critic_minibatch: int = 256
+    """Critic minibatch size."""
+    disc_hidden: tuple[int, ...] = (100, 100)
+    """Hidden widths of the discriminator."""
+    disc_lr: float = 3e-4
+    """Adam learning rate of the discriminator."""
+    disc_epochs: int = 1
+    """Passes over the policy batch per iteration for the discriminator."""
+    disc_minibatch: int = 512
+    """Discriminator minibatch size (policy and expert halves of this size each)."""
+    max_kl: float = 0.01
+    """TRPO KL bound delta."""
+    damping: float = 0.1
+    """TRPO Fisher damping."""
+    entropy_coef: float = 0.0
+    """Entropy bonus lambda."""
+    eval_every: int = 10_000
+    """Evaluate on the true reward every this many env steps (never used for training)."""
+    eval_episodes: int = 5
+    """Episodes per evaluation (deterministic policy)."""
+    checkpoint_every: int = 10
+    """Write a resumable checkpoint every this many iterations."""
+    torch_threads: int = 1
+    """torch.set_num_threads for this run (1 per worker in sweeps)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for the env constructor."""
+    expert: str = ""
+    """Path of the expert dataset (recorded for reports)."""
+    negative: str = ""
+    """Path of the negative dataset (mixgail, mixgail-gradient)."""
+
+    def __post_init__(self) -> None:
+        self.policy_hidden = tuple(int(h) for h in self.policy_hidden)
+        self.critic_hidden = tuple(int(h) for h in self.critic_hidden)
+        self.disc_hidden = tuple(int(h) for h in self.disc_hidden)
+        if self.eta_schedule is None:
+            self.eta_schedule = "exponential" if self.algo == "mixgail-gradient" else "conditional"
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`MixgailError` (one line) for any invalid value."""
+        if self.algo not in ALGOS:
+            raise MixgailError(f"unknown algo {self.algo!r}; known: {', '.join(ALGOS)}")
+        if self.steps <= 0:
+            raise MixgailError(f"steps must be > 0, got {self.steps}")
+        if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha > 0):
+            raise MixgailError(f"alpha must be > 0, got {self.alpha}")
+        if not (isinstance(self.eta0, (int, float)) and math.isfinite(self.eta0) and self.eta0 >= 0):
+            raise MixgailError(f"eta must be >= 0, got {self.eta0}")
+        validate_eta(self.eta0, str(self.eta_schedule), self.eta_decay)
+        if self.eta_schedule not in ETA_SCHEDULES:  # pragma: no cover - validate_eta covers it
+            raise MixgailError(f"unknown eta schedule {self.eta_schedule!r}")
+        if self.cor_form not in COR_FORMS:
+            raise MixgailError(f"unknown CoR form {self.cor_form!r}; known: {', '.join(COR_FORMS)}")
+        if self.reward_form not in REWARD_FORMS:
+            raise MixgailError(f"unknown reward form {self.reward_form!r}; known: {', '.join(REWARD_FORMS)}")
+        positive = {
+            "num_envs": self.num_envs, "rollout_steps": self.rollout_steps, "eval_every": self.eval_every,
+            "eval_episodes": self.eval_episodes, "checkpoint_every": self.checkpoint_every,
+            "critic_minibatch": self.critic_minibatch, "disc_minibatch": self.disc_minibatch,
+            "torch_threads": self.torch_threads,
+        }
+        for name, value in positive.items():
+            if int(value) < 1:
+                raise MixgailError(f"{name.replace('_', '-')} must be >= 1, got {value}")
+        for name in ("bc_epochs", "critic_epochs", "disc_epochs"):
+            if getattr(self, name) < 0:
+                raise MixgailError(f"{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        if not (0 < self.gamma <= 1 and 0 <= self.lam <= 1):
+            raise MixgailError("gamma must be in (0, 1] and lam in [0, 1]")
+        if not (self.max_kl > 0 and self.damping >= 0):
+            raise MixgailError("max-kl must be > 0 and damping >= 0")
+
+    @property
+    def uses_negative(self) -> bool:
+        """Whether the method consumes negative demonstrations."""
+        return self.algo in ("mixgail", "mixgail-gradient")
+
+    @property
+    def reward_terms(self) -> tuple[str, ...]:
+        """Reward terms = critic heads = log prefixes (``gail``, ``cor``)."""
+        return ("gail", "cor") if self.algo == "mixgail" else ("gail",)
+
+    @property
+    def iteration_steps(self) -> int:
+        """Env steps per iteration (T * B)."""
+        return self.num_envs * self.rollout_steps
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        for key in ("policy_hidden", "critic_hidden", "disc_hidden"):
+            d[key] = list(d[key])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> AdversarialConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise MixgailError(f"unknown config fields: {', '.join(sorted(unknown))}")
+        return cls(**d)

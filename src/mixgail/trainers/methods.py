@@ -1,0 +1,72 @@
+"""A Python API that reads like the paper.
+
+    from mixgail import MixGAIL, load_demonstrations
+    expert = load_demonstrations("expert")
+    negative = load_demonstrations("negative")
+    run = MixGAIL("mixgail/RCCar-v0", expert, negative, eta0=1.0, eta_schedule="exponential")
+    run.train(500_000)
+    run.policy.act(obs, deterministic=True)
+
+Each class fixes ``algo`` and passes everything else to :class:`AdversarialConfig`.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from mixgail.data.demonstrations import Demonstrations
+from mixgail.nets.policy import Policy
+from mixgail.trainers.adversarial import AdversarialTrainer
+from mixgail.trainers.config import AdversarialConfig
+
+
+class _Method:
+    algo = ""
+
+    def __init__(
+        self,
+        env: str,
+        expert: Demonstrations,
+        negative: Demonstrations | None = None,
+        config: AdversarialConfig | None = None,
+        out_dir: str | os.PathLike | None = None,
+        **overrides: Any,
+    ) -> None:
+        fields = config.to_dict() if config is not None else {}
+        fields.update(overrides, algo=self.algo, env=env)
+        self.config = AdversarialConfig(**fields)
+        self.trainer = AdversarialTrainer(self.config, expert, negative, out_dir)
+
+    @property
+    def policy(self) -> Policy:
+        """The policy being trained."""
+        return self.trainer.policy
+
+    def train(self, steps: int | None = None) -> dict[str, float]:
+        """Train until ``steps`` env steps in total (default: the config's budget)."""
+        if steps is not None:
+            self.trainer.config.steps = int(steps)
+            self.trainer.config.validate()
+        return self.trainer.train()
+
+
+class GAIL(_Method):
+    """GAIL: the discriminator's reward only (eta = 0, one critic)."""
+
+    algo = "gail"
+
+    def __init__(self, env: str, expert: Demonstrations, config: AdversarialConfig | None = None, **kw: Any) -> None:
+        super().__init__(env, expert, None, config, **kw)
+
+
+class MixGAIL(_Method):
+    """MixGAIL: -log D + eta * CoR(s, s_E, s_N), two critics, eta schedule, TRPO (Algorithm 1)."""
+
+    algo = "mixgail"
+
+
+class GradientMixGAIL(_Method):
+    """Gradient-affecting MixGAIL: negatives enter the discriminator's loss (eqs. 15-16)."""
+
+    algo = "mixgail-gradient"

@@ -1,0 +1,166 @@
+"""`mixgail train` through mixgail.cli.main: a BC run and the bad input of issues 3 and 4."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mixgail.cli import main
+from mixgail.data.collect import DemoSource, collect_demonstrations
+from mixgail.data.demonstrations import Demonstrations, EpisodeInfo, save_demonstrations
+from mixgail.envs.make import make_vec_env
+from mixgail.logging import read_progress
+from mixgail.nets.policy import Policy
+
+
+def swing_up(obs: np.ndarray) -> np.ndarray:
+    """Pendulum-v1 energy pumping + PD hold near upright (a decent expert)."""
+    cos, sin, w = obs[:, 0], obs[:, 1], obs[:, 2]
+    energy = 0.5 * w**2 + 15.0 * (cos - 1.0)
+    pump = np.clip(-energy * np.sign(w + 1e-6), -2, 2)
+    hold = np.clip(-10.0 * np.arctan2(sin, cos) - 2.0 * w, -2, 2)
+    return np.where(cos > 0.85, hold, pump)[:, None].astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def expert_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    env = make_vec_env("Pendulum-v1", 1)
+    demos = collect_demonstrations(env, DemoSource("swing-up", driver=swing_up), 400, "expert", 0, "Pendulum-v1")
+    env.close()
+    return save_demonstrations(demos, tmp_path_factory.mktemp("data") / "expert")
+
+
+def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    code = main(list(args))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    for fragment in fragments:
+        assert fragment in lines[0], err
+
+
+def train_args(expert: Path, out: Path, *extra: str, algo: str = "bc", steps: str = "20") -> list[str]:
+    return ["train", "--algo", algo, "--env", "Pendulum-v1", "--expert", str(expert), "--steps", steps,
+            "--seed", "0", "--out", str(out), *extra]  # fmt: skip
+
+
+def test_bc_run(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path) -> None:
+    out = tmp_path / "run"
+    code, stdout, err = run(capsys, *train_args(expert_path, out))
+    assert code == 0, err
+    assert "bc: 20 gradient steps" in stdout
+    for name in ("config.json", "progress.csv", "policy.pt", "tb"):
+        assert (out / name).exists(), name
+    rows = read_progress(out / "progress.csv")
+    assert {"bc_steps", "bc/loss", "eval_return", "scaled_performance", "env_steps"} <= set(rows[0])
+    Policy.load(out / "policy.pt", env_id="Pendulum-v1")
+
+
+def test_existing_run_needs_force(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path) -> None:
+    out = tmp_path / "run"
+    assert run(capsys, *train_args(expert_path, out))[0] == 0
+    before = (out / "progress.csv").read_text()
+    code, _, err = run(capsys, *train_args(expert_path, out, steps="40"))
+    assert_one_line_error(code, err, "already exists", "--force")
+    assert (out / "progress.csv").read_text() == before
+    assert run(capsys, *train_args(expert_path, out, "--force", steps="40"))[0] == 0
+    assert float(read_progress(out / "progress.csv")[-1]["bc_steps"]) == 40
+
+
+def test_force_never_deletes_a_foreign_directory(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path
+) -> None:
+    out = tmp_path / "important"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    code, _, err = run(capsys, *train_args(expert_path, out, "--force"))
+    assert_one_line_error(code, err, "not a mixgail run directory")
+    assert (out / "thesis.tex").read_text() == "precious"
+
+
+def _shape_mismatched(path: Path) -> Path:
+    """A valid dataset labelled Pendulum-v1 with 4-dim observations (the env has 3)."""
+    n = 10
+    obs = np.arange(n * 4, dtype=np.float32).reshape(n, 4)
+    truncated = np.zeros(n, bool)
+    truncated[-1] = True
+    demos = Demonstrations(
+        obs=obs, actions=np.zeros((n, 1), np.float32), next_obs=np.roll(obs, -1, axis=0),
+        rewards=np.zeros(n, np.float32), terminated=np.zeros(n, bool), truncated=truncated,
+        episode_id=np.zeros(n, np.int64),
+        episodes=(EpisodeInfo(label="expert", episode_return=-1.0, length=n, crashed=False, source="x"),),
+        env_id="Pendulum-v1", label="expert",
+    )  # fmt: skip
+    return save_demonstrations(demos, path)
+
+
+def test_dataset_that_does_not_fit_the_env(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path
+) -> None:
+    out = tmp_path / "run"
+    assert run(capsys, *train_args(expert_path, out))[0] == 0
+    before = (out / "progress.csv").read_text()
+    bad = _shape_mismatched(tmp_path / "bad")
+    code, _, err = run(capsys, *train_args(bad, out, "--force"))
+    assert_one_line_error(code, err, str(bad), "observations have shape (4,) but Pendulum-v1 expects (3,)")
+    assert (out / "progress.csv").read_text() == before  # --force deletes nothing before the data checks
+
+
+def test_corrupt_and_missing_datasets(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path) -> None:
+    import shutil
+
+    corrupt = tmp_path / "corrupt"
+    shutil.copytree(expert_path, corrupt)
+    data = corrupt / "main_data.hdf5"
+    data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+    code, _, err = run(capsys, *train_args(corrupt, tmp_path / "run"))
+    assert_one_line_error(code, err, str(corrupt), "corrupt or truncated")
+    code, _, err = run(capsys, *train_args(tmp_path / "missing", tmp_path / "run"))
+    assert_one_line_error(code, err, "dataset not found")
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "algo", "steps", "message"),
+    [
+        ((), "bc", "0", "--steps must be > 0"),
+        ((), "ppo", "10", "unknown --algo 'ppo'"),
+        ((), "mixgail", "10", "needs negative demonstrations (--negative PATH)"),
+        (("--negative", "x", "--eta0", "-1"), "mixgail", "10", "--eta0 must be >= 0"),
+        (("--negative", "x", "--alpha", "0"), "mixgail", "10", "--alpha must be > 0"),
+        (("--negative", "x", "--eta-decay", "1.5"), "mixgail-gradient", "10", "--eta-decay must be in (0, 1]"),
+        (("--negative", "x"), "gail", "10", "does not use negative"),
+        (("--bc-epochs", "3"), "bc", "10", "--bc-epochs do(es) not apply to --algo bc"),
+        (("--resume",), "bc", "10", "--resume is not supported for --algo bc"),
+    ],
+)
+def test_bad_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path,
+    extra: tuple[str, ...], algo: str, steps: str, message: str,
+) -> None:  # fmt: skip
+    code, _, err = run(capsys, *train_args(expert_path, tmp_path / "run", *extra, algo=algo, steps=steps))
+    assert_one_line_error(code, err, message)
+    assert not (tmp_path / "run").exists()
+
+
+def test_negative_dataset_must_fit_too(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path) -> None:
+    bad = _shape_mismatched(tmp_path / "neg")
+    code, _, err = run(capsys, *train_args(expert_path, tmp_path / "run", "--negative", str(bad), algo="mixgail"))
+    assert_one_line_error(code, err, str(bad), "observations have shape (4,)")
+    assert not (tmp_path / "run").exists()
+
+
+def test_options_dataclass_lists_every_option() -> None:
+    from mixgail.cli.train import TrainOptions
+
+    names = {f.name for f in dataclasses.fields(TrainOptions)}
+    assert names == {"algo", "env", "expert", "negative", "eta0", "eta_schedule", "eta_decay", "alpha",
+                     "bc_epochs", "steps", "seed", "out", "resume", "force"}  # fmt: skip

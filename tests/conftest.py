@@ -1,0 +1,45 @@
+"""Small Pendulum-v1 datasets for trainer tests: a swing-up controller (expert) and random
+torques (negative), collected through the library's own collection path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mixgail.data.collect import DemoSource, collect_demonstrations
+from mixgail.data.demonstrations import Demonstrations
+from mixgail.envs.make import make_vec_env
+
+PENDULUM = "Pendulum-v1"
+
+
+def swing_up(obs: np.ndarray) -> np.ndarray:
+    """Energy pumping far from upright, PD control near it (theta'' = 15 sin(theta) + 3u)."""
+    cos, sin, omega = obs[:, 0], obs[:, 1], obs[:, 2]
+    theta = np.arctan2(sin, cos)
+    energy = 0.5 * omega**2 + 15.0 * (cos - 1.0)  # 0 at upright rest; dE/dt = 3 u omega
+    pump = 2.0 * np.sign(omega + 1e-6) * np.where(energy < 0, 1.0, -1.0)
+    pd = -10.0 * theta - 2.0 * omega
+    u = np.where(cos > 0.9, pd, pump)
+    return np.clip(u, -2.0, 2.0)[:, None].astype(np.float32)
+
+
+def _collect(driver, label: str, pairs: int, seed: int) -> Demonstrations:
+    env = make_vec_env(PENDULUM, 4)
+    try:
+        return collect_demonstrations(
+            env, DemoSource(name=f"test-{label}", driver=driver), pairs, label, seed=seed, env_id=PENDULUM
+        )
+    finally:
+        env.close()
+
+
+@pytest.fixture(scope="session")
+def pendulum_expert() -> Demonstrations:
+    return _collect(swing_up, "expert", 1600, seed=0)
+
+
+@pytest.fixture(scope="session")
+def pendulum_negative() -> Demonstrations:
+    rng = np.random.default_rng(0)
+    return _collect(lambda obs: rng.uniform(-2, 2, size=(len(obs), 1)).astype(np.float32), "negative", 800, seed=1)

@@ -1,0 +1,286 @@
+"""Demonstration datasets: validation, save/load round trip, bad files, Minari interop."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from mixgail.data.demonstrations import (
+    Demonstrations,
+    EpisodeInfo,
+    check_fits_env,
+    load_demonstrations,
+    save_demonstrations,
+)
+from mixgail.errors import MixgailError
+
+
+def make_demos(
+    lengths: tuple[int, ...] = (5, 3, 4),
+    obs_dim: int = 3,
+    act_dim: int = 1,
+    label: str = "expert",
+    cut_last: bool = True,
+    seed: int = 0,
+    env_id: str = "Pendulum-v1",
+) -> Demonstrations:
+    """A synthetic, valid dataset: episode e has lengths[e] pairs; the last one may be cut."""
+    rng = np.random.default_rng(seed)
+    obs_parts, next_parts, ids, term, trunc, episodes = [], [], [], [], [], []
+    for e, n in enumerate(lengths):
+        traj = rng.standard_normal((n + 1, obs_dim)).astype(np.float32)
+        obs_parts.append(traj[:-1])
+        next_parts.append(traj[1:])
+        ids.append(np.full(n, e))
+        cut = cut_last and e == len(lengths) - 1
+        crashed = e % 2 == 0 and not cut
+        t = np.zeros(n, bool)
+        u = np.zeros(n, bool)
+        (t if crashed else u)[-1] = True
+        term.append(t)
+        trunc.append(u)
+        episodes.append(
+            EpisodeInfo(
+                label=label,
+                episode_return=float(rng.normal()),
+                length=n + (7 if cut else 0),
+                crashed=crashed,
+                source=f"scripted(noise={0.1 * e:.1f})",
+                seed=seed,
+                cut=cut,
+                env_index=e % 2,
+            )
+        )
+    total = sum(lengths)
+    return Demonstrations(
+        obs=np.concatenate(obs_parts),
+        actions=rng.uniform(-2, 2, (total, act_dim)).astype(np.float32),
+        next_obs=np.concatenate(next_parts),
+        rewards=rng.standard_normal(total).astype(np.float32),
+        terminated=np.concatenate(term),
+        truncated=np.concatenate(trunc),
+        episode_id=np.concatenate(ids),
+        episodes=tuple(episodes),
+        env_id=env_id,
+        label=label,
+        env_kwargs={"track": "oval", "speed": 1.5},
+        created_by="mixgail test",
+    )
+
+
+def assert_same(a: Demonstrations, b: Demonstrations) -> None:
+    for f in dataclasses.fields(Demonstrations):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype, f.name
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
+        else:
+            assert x == y, f.name
+
+
+def test_properties() -> None:
+    demos = make_demos(lengths=(5, 3, 4))
+    assert demos.num_pairs == 12
+    assert demos.num_episodes == 3
+    assert demos.states.shape == (12, 3)
+    assert demos.obs_shape == (3,) and demos.action_shape == (1,)
+    # Episodes 0 and 2 crash in make_demos, but 2 is the cut one, so only episode 0 crashed.
+    assert demos.crash_rate == pytest.approx(1 / 3)
+    assert demos.mean_return == pytest.approx(np.mean([e.episode_return for e in demos.episodes]))
+    assert demos.episode_slice(1) == slice(5, 8)
+    assert demos.sources == ("scripted(noise=0.0)", "scripted(noise=0.1)", "scripted(noise=0.2)")
+
+
+def test_round_trip_keeps_every_field(tmp_path: Path) -> None:
+    demos = make_demos()
+    path = save_demonstrations(demos, tmp_path / "expert")
+    assert path.is_dir()
+    assert_same(demos, load_demonstrations(path))
+
+
+def test_round_trip_without_a_cut_episode_and_negative_label(tmp_path: Path) -> None:
+    demos = make_demos(lengths=(2, 6), label="negative", cut_last=False, act_dim=2)
+    assert_same(demos, load_demonstrations(save_demonstrations(demos, tmp_path / "neg")))
+
+
+def test_readable_by_minari(tmp_path: Path) -> None:
+    import minari
+
+    demos = make_demos()
+    path = save_demonstrations(demos, tmp_path / "expert")
+    dataset = minari.MinariDataset(path)
+    assert dataset.total_steps == demos.num_pairs
+    assert dataset.total_episodes == demos.num_episodes
+    first = next(dataset.iterate_episodes())
+    np.testing.assert_array_equal(first.observations[:-1], demos.obs[:5])
+    np.testing.assert_array_equal(first.actions, demos.actions[:5])
+
+
+def test_existing_path_needs_force_and_is_not_touched(tmp_path: Path) -> None:
+    path = save_demonstrations(make_demos(seed=1), tmp_path / "d")
+    before = (path / "main_data.hdf5").read_bytes()
+    with pytest.raises(MixgailError, match="already exists"):
+        save_demonstrations(make_demos(seed=2), path)
+    assert (path / "main_data.hdf5").read_bytes() == before
+    replacement = make_demos(seed=2, lengths=(4,))
+    save_demonstrations(replacement, path, force=True)
+    assert_same(replacement, load_demonstrations(path))
+    # No temporary or backup directories are left next to the target.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
+
+
+def test_failed_save_leaves_nothing_behind(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mixgail.data import demonstrations as module
+
+    def boom(*args: object, **kwargs: object) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(module, "_replace", boom)
+    with pytest.raises(OSError, match="disk full"):
+        save_demonstrations(make_demos(), tmp_path / "d")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (dict(actions=np.zeros((11, 1), np.float32)), "actions has 11 entries"),
+        (dict(obs=np.full((12, 3), np.nan, np.float32)), "NaN or inf"),
+        (dict(label="great"), "label"),
+        (dict(episode_id=np.array([0] * 5 + [2] * 3 + [1] * 4)), "episode_id"),
+        (dict(truncated=np.zeros(12, bool), terminated=np.zeros(12, bool)), "does not end"),
+    ],
+)
+def test_invalid_arrays_are_rejected(change: dict, message: str) -> None:
+    demos = make_demos()
+    fields = {f.name: getattr(demos, f.name) for f in dataclasses.fields(Demonstrations)}
+    with pytest.raises(MixgailError, match=message):
+        Demonstrations(**{**fields, **change})
+
+
+def test_next_obs_must_chain_inside_an_episode() -> None:
+    demos = make_demos()
+    fields = {f.name: getattr(demos, f.name) for f in dataclasses.fields(Demonstrations)}
+    next_obs = demos.next_obs.copy()
+    next_obs[0] += 1.0
+    with pytest.raises(MixgailError, match="next_obs"):
+        Demonstrations(**{**fields, "next_obs": next_obs})
+
+
+def test_shapes_are_checked_against_the_env(tmp_path: Path) -> None:
+    path = save_demonstrations(make_demos(obs_dim=3, act_dim=1), tmp_path / "d")
+    assert load_demonstrations(path, env="Pendulum-v1").num_pairs == 12
+    wrong_obs = save_demonstrations(make_demos(obs_dim=4), tmp_path / "obs4")
+    with pytest.raises(MixgailError, match=r"observations have shape \(4,\) but Pendulum-v1 expects \(3,\)"):
+        load_demonstrations(wrong_obs, env="Pendulum-v1")
+    wrong_act = save_demonstrations(make_demos(act_dim=2), tmp_path / "act2")
+    with pytest.raises(MixgailError, match="actions have shape"):
+        load_demonstrations(wrong_act, env="Pendulum-v1")
+
+
+def test_env_id_and_env_objects_are_checked() -> None:
+    import gymnasium as gym
+
+    demos = make_demos()
+    with pytest.raises(MixgailError, match="collected on Pendulum-v1, not on MountainCarContinuous-v0"):
+        check_fits_env(demos, "MountainCarContinuous-v0")
+    vec = gym.make_vec("MountainCarContinuous-v0", 2)  # obs (2,), action (1,)
+    with pytest.raises(MixgailError, match="observations have shape"):
+        check_fits_env(demos, vec)
+    vec.close()
+
+
+def test_missing_and_foreign_paths(tmp_path: Path) -> None:
+    with pytest.raises(MixgailError, match="dataset not found"):
+        load_demonstrations(tmp_path / "nope")
+    (tmp_path / "file.txt").write_text("hello")
+    with pytest.raises(MixgailError, match="not a mixgail dataset"):
+        load_demonstrations(tmp_path / "file.txt")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "metadata.json").write_text(json.dumps({"dataset_id": "x/y-v0"}))
+    with pytest.raises(MixgailError, match="not a mixgail dataset"):
+        load_demonstrations(other)
+
+
+def test_corrupt_metadata(tmp_path: Path) -> None:
+    path = save_demonstrations(make_demos(), tmp_path / "d")
+    (path / "metadata.json").write_text("{not json")
+    with pytest.raises(MixgailError, match="corrupt metadata.json"):
+        load_demonstrations(path)
+
+
+def test_newer_format_version_is_refused(tmp_path: Path) -> None:
+    path = save_demonstrations(make_demos(), tmp_path / "d")
+    meta = json.loads((path / "metadata.json").read_text())
+    meta["mixgail"]["format_version"] = 99
+    (path / "metadata.json").write_text(json.dumps(meta))
+    with pytest.raises(MixgailError, match="format version 99 is not supported"):
+        load_demonstrations(path)
+
+
+@pytest.mark.parametrize("keep", [0.5, 0.1, 0.0])
+def test_truncated_or_garbage_data_file(tmp_path: Path, keep: float) -> None:
+    path = save_demonstrations(make_demos(), tmp_path / "d")
+    data = path / "main_data.hdf5"
+    raw = data.read_bytes()
+    data.write_bytes(raw[: int(len(raw) * keep)] if keep else b"\x00garbage" * 10)
+    with pytest.raises(MixgailError, match=r"corrupt or truncated data file") as info:
+        load_demonstrations(path)
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
+
+
+def test_inconsistent_episode_inside_the_file(tmp_path: Path) -> None:
+    path = save_demonstrations(make_demos(), tmp_path / "d")
+    with h5py.File(path / "main_data.hdf5", "a") as handle:
+        del handle["episode_1/actions"]
+        handle["episode_1/actions"] = np.zeros((2, 1), np.float32)  # 3 expected
+    with pytest.raises(MixgailError, match="episode_1 has 4 observations for 2 actions"):
+        load_demonstrations(path)
+
+
+def test_nan_inside_the_file(tmp_path: Path) -> None:
+    path = save_demonstrations(make_demos(), tmp_path / "d")
+    with h5py.File(path / "main_data.hdf5", "a") as handle:
+        handle["episode_0/actions"][1, 0] = np.inf
+    with pytest.raises(MixgailError, match="actions contains NaN or inf"):
+        load_demonstrations(path)
+
+
+def test_missing_episode_group(tmp_path: Path) -> None:
+    path = save_demonstrations(make_demos(), tmp_path / "d")
+    with h5py.File(path / "main_data.hdf5", "a") as handle:
+        del handle["episode_2"]
+    with pytest.raises(MixgailError, match="episode_2 is missing"):
+        load_demonstrations(path)
+
+
+def test_export_to_the_minari_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import minari
+
+    from mixgail.data.demonstrations import export_minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "store"))
+    demos = make_demos()
+    path = save_demonstrations(demos, tmp_path / "d")
+    export_minari(path, "mixgail/pendulum-expert-v0")
+    dataset = minari.load_dataset("mixgail/pendulum-expert-v0")
+    assert dataset.total_steps == demos.num_pairs
+    with pytest.raises(MixgailError, match="already exists"):
+        export_minari(path, "mixgail/pendulum-expert-v0")
+    with pytest.raises(MixgailError, match="Malformed dataset ID"):
+        export_minari(path, "bad id!")
+
+
+def test_relative_paths(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    demos = make_demos()
+    save_demonstrations(demos, "relative")
+    save_demonstrations(demos, Path("relative"), force=True)
+    assert_same(demos, load_demonstrations("relative"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["relative"]

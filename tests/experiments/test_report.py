@@ -1,0 +1,63 @@
+"""A report from fabricated run directories (and from broken ones)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mixgail.cli import main
+from mixgail.experiments.report import build_report, write_report
+
+
+def _run(root: Path, label: str, algo: str, seed: int, curve: list[float], steps: int = 1000) -> Path:
+    d = root / label / f"seed_{seed}"
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps({"label": label, "algo": algo, "seed": seed, "steps": steps * (len(curve) - 1)}))
+    rows = ["env_steps,eval_return,scaled_performance,eta"]
+    for k, v in enumerate(curve):
+        rows.append(f"{k * steps},{v * 10},{v},0.5")
+        rows.append(f"{k * steps + steps // 2},nan,nan,0.5")  # an iteration without evaluation
+    (d / "progress.csv").write_text("\n".join(rows) + "\n")
+    return d
+
+
+def test_report_from_fabricated_runs(tmp_path: Path) -> None:
+    _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.8, 0.9])
+    _run(tmp_path, "GAIL", "gail", 1, [0.0, 0.4, 0.7, 0.96])
+    _run(tmp_path, "MixGAIL", "mixgail", 0, [0.0, 0.9, 0.97, 1.0])
+    _run(tmp_path, "MixGAIL", "mixgail", 1, [0.0, 0.96, 0.99, 1.0])
+    report = write_report(tmp_path, title="test")
+    gail, mix = report.summaries
+    assert gail.label == "GAIL" and gail.hitting_time is None  # mean [0, .45, .75, .93]
+    assert gail.seed_hitting_times == (float("inf"), 3000.0)
+    assert mix.hitting_time == 2000 and mix.seed_hitting_times == (2000.0, 1000.0)
+    (comparison,) = report.comparisons
+    assert comparison["p_beats"] == 1.0
+    table = (tmp_path / "table.md").read_text()
+    assert "> 3,000" in table and "2,000" in table and "MixGAIL vs GAIL" in table
+    assert (tmp_path / "table.csv").read_text().startswith("method,")
+    assert (tmp_path / "curves.png").stat().st_size > 10_000
+    # Reproducible from the files alone: the same report twice.
+    first = (tmp_path / "table.md").read_text()
+    write_report(tmp_path, title="test")
+    assert (tmp_path / "table.md").read_text() == first
+
+
+def test_broken_runs_are_named_and_skipped(tmp_path: Path, capsys) -> None:
+    _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.96])
+    bad = _run(tmp_path, "GAIL", "gail", 1, [0.0, 0.5, 0.96])
+    (bad / "progress.csv").write_text("env_steps,scaled_performance\n100,zzz\n")
+    missing = _run(tmp_path, "MixGAIL", "mixgail", 0, [0.0, 1.0])
+    (missing / "progress.csv").unlink()
+    report = build_report(tmp_path)
+    assert [s.label for s in report.summaries] == ["GAIL"]
+    assert len(report.warnings) == 2 and any("seed_1" in w and "corrupt" in w for w in report.warnings)
+    assert main(["report", str(tmp_path)]) == 0
+    assert "seed_1" in (tmp_path / "table.md").read_text()
+
+
+def test_report_errors(tmp_path: Path, capsys) -> None:
+    assert main(["report", str(tmp_path / "nope")]) == 1
+    assert "not a directory" in capsys.readouterr().err
+    assert main(["report", str(tmp_path)]) == 1
+    assert "no run directories" in capsys.readouterr().err

@@ -1,0 +1,85 @@
+"""The adversarial loop end to end on Pendulum-v1 (small budgets): files, columns, resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mixgail.errors import MixgailError
+from mixgail.trainers.adversarial import AdversarialTrainer
+from mixgail.trainers.config import AdversarialConfig
+
+REQUIRED_COLUMNS = [
+    "env_steps", "eval_return", "scaled_performance", "eta", "disc/expert_acc", "disc/policy_acc",
+    "reward/cor_mean", "policy/kl", "time/sps",
+]
+
+
+def _config(algo: str, **kw) -> AdversarialConfig:
+    base = dict(
+        algo=algo, env="Pendulum-v1", steps=4 * 4 * 64, seed=3, num_envs=4, rollout_steps=64,
+        eval_every=512, eval_episodes=2, checkpoint_every=2, critic_epochs=2, disc_minibatch=128,
+        eta_decay=0.9,
+    )
+    base.update(kw)
+    return AdversarialConfig(**base)
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("algo", ["gail", "mixgail", "mixgail-gradient"])
+def test_run_writes_config_progress_and_policy(algo, tmp_path, pendulum_expert, pendulum_negative) -> None:
+    out = tmp_path / algo
+    negative = None if algo == "gail" else pendulum_negative
+    AdversarialTrainer(_config(algo), pendulum_expert, negative, out).train()
+    config = json.loads((out / "config.json").read_text())
+    assert config["algo"] == algo and config["performance_scale"]["mode"] == "random-normalised"
+    rows = _rows(out / "progress.csv")
+    assert set(REQUIRED_COLUMNS) <= set(rows[0])
+    assert [float(r["env_steps"]) for r in rows] == [0, 256, 512, 768, 1024]
+    evals = [r for r in rows if r["eval_return"] not in ("", "nan")]
+    assert len(evals) >= 3 and all(math.isfinite(float(r["scaled_performance"])) for r in evals)
+    cor = [float(r["reward/cor_mean"]) for r in rows[1:]]
+    if algo == "mixgail":
+        assert all(0 < c < 1 for c in cor)
+    assert (out / "policy.pt").exists() and (out / "checkpoint.pt").exists() and (out / "tb").is_dir()
+    etas = [float(r["eta"]) for r in rows[1:]]
+    if algo == "gail":
+        assert etas == [0.0] * 4
+    elif algo == "mixgail-gradient":  # the eta each iteration used; decays after every policy step
+        np.testing.assert_allclose(etas, [1.0, 0.9, 0.81, 0.729], rtol=1e-6)
+
+
+def test_resume_equals_uninterrupted(tmp_path, pendulum_expert, pendulum_negative) -> None:
+    full = tmp_path / "full"
+    AdversarialTrainer(_config("mixgail"), pendulum_expert, pendulum_negative, full).train()
+    # A "killed" run: stop after 2 iterations (a checkpoint is written at iteration 2) ...
+    part = tmp_path / "part"
+    first = AdversarialTrainer(_config("mixgail", steps=2 * 256), pendulum_expert, pendulum_negative, part)
+    first.train()
+    # ... then continue it to the full budget.
+    second = AdversarialTrainer(_config("mixgail"), pendulum_expert, pendulum_negative, part)
+    second.resume()
+    second.train()
+    drop = {"time/sps", "time/elapsed"}
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in drop} for r in rows]  # noqa: E731
+    assert strip(_rows(part / "progress.csv")) == strip(_rows(full / "progress.csv"))
+
+
+def test_bad_input(pendulum_expert, pendulum_negative) -> None:
+    with pytest.raises(MixgailError, match="negative dataset"):
+        AdversarialTrainer(_config("mixgail"), pendulum_expert, None)
+    with pytest.raises(MixgailError, match="eta"):
+        _config("mixgail", eta0=-1.0)
+    with pytest.raises(MixgailError, match="alpha"):
+        _config("mixgail", alpha=0.0)
+    with pytest.raises(MixgailError, match="labelled"):
+        AdversarialTrainer(_config("mixgail"), pendulum_negative, pendulum_expert)
