@@ -83,3 +83,25 @@ def test_bad_input(pendulum_expert, pendulum_negative) -> None:
         _config("mixgail", alpha=0.0)
     with pytest.raises(MixgailError, match="labelled"):
         AdversarialTrainer(_config("mixgail"), pendulum_negative, pendulum_expert)
+
+
+def test_resume_equals_uninterrupted_on_a_native_batched_env(tmp_path) -> None:
+    """RCCar-v0 saves its full state in the checkpoint (no reset at checkpoints)."""
+    from mixgail.data.collect import collect
+
+    expert = collect("mixgail/RCCar-v0", "scripted", 900, "expert", seed=0, num_envs=2)
+    negative = collect("mixgail/RCCar-v0", "scripted", 300, "negative", seed=1, noise=1.0, crashed_only=True, num_envs=2)
+    # The partial run ends on an evaluation step, as the full run does there (a killed run
+    # has no extra end-of-budget evaluation either).
+    kw = dict(env="mixgail/RCCar-v0", steps=6 * 4 * 32, num_envs=4, rollout_steps=32, eval_every=384,
+              eval_episodes=2, checkpoint_every=3)
+    full = tmp_path / "full"
+    AdversarialTrainer(_config("mixgail", **kw), expert, negative, full).train()
+    part = tmp_path / "part"
+    AdversarialTrainer(_config("mixgail", **{**kw, "steps": 3 * 4 * 32}), expert, negative, part).train()
+    resumed = AdversarialTrainer(_config("mixgail", **kw), expert, negative, part)
+    resumed.resume()
+    resumed.train()
+    drop = {"time/sps", "time/elapsed"}
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in drop} for r in rows]  # noqa: E731
+    assert strip(_rows(part / "progress.csv")) == strip(_rows(full / "progress.csv"))

@@ -18,6 +18,8 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from mixgail.checkpoint import atomic_write_text
 from mixgail.data.collect import collect
 from mixgail.data.demonstrations import load_demonstrations, save_demonstrations
@@ -59,7 +61,7 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     for ckpt in sorted((run / "checkpoints").glob("policy_*.pt"), key=lambda p: int(p.stem.split("_")[1])):
         policy = Policy.load(ckpt, env_id=env)
         result = evaluate(env, policy, episodes=8, seed=seed + 1)
-        crash = float(result.get("crash_rate", 0.0))
+        crash = _crash_rate(result)
         candidates.append({"checkpoint": str(ckpt), "return_mean": float(result["return_mean"]), "crash_rate": crash})
     if not candidates:
         raise MixgailError(f"{run}: the PPO run wrote no checkpoints")
@@ -73,6 +75,16 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     log(f"negative source: {Path(chosen['checkpoint']).name} (return {chosen['return_mean']:.3f}, "
         f"crash rate {chosen['crash_rate']:.2f})")
     return Path(chosen["checkpoint"])
+
+
+def _crash_rate(result: dict) -> float:
+    """Fraction of evaluation episodes that crashed, from whichever key the env reports."""
+    for key in ("crash_rate", "crashed_mean", "collision_mean"):
+        if key in result:
+            return float(result[key])
+    if "collisions_mean" in result:  # a count per episode (Racing-v0)
+        return float(np.mean(np.asarray(result.get("collisions", [result["collisions_mean"]])) > 0))
+    return 0.0
 
 
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,

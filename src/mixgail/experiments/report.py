@@ -91,11 +91,20 @@ def find_runs(root: Path) -> tuple[list[Run], list[str]]:
     """All readable runs under ``root`` and one warning line per unreadable one."""
     runs, warnings = [], []
     for config in sorted(root.rglob("config.json")):
+        if _is_expert_run(config):
+            continue  # an RL expert on the true reward (e.g. the negative-data source), not imitation
         try:
             runs.append(read_run(config.parent))
         except MixgailError as exc:
             warnings.append(str(exc))
     return runs, warnings
+
+
+def _is_expert_run(config_path: Path) -> bool:
+    try:
+        return json.loads(config_path.read_text()).get("algo") in ("ppo", "trpo")
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _fmt_steps(t: float | None, budget: float) -> str:

@@ -1,0 +1,40 @@
+"""`mixgail render`: drive one episode of a built-in env and write it as a GIF or MP4."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from mixgail.cli.app import app
+
+
+@app.command()
+def render(
+    out: Path = typer.Option(..., "--out", help="Output file: .gif, or .mp4 (needs the imageio-ffmpeg package)."),
+    env: str = typer.Option("", "--env", help="Env id, e.g. mixgail/RCCar-v0 or RCCar-v0 (default for a checkpoint: its own env)."),
+    policy: str = typer.Option("scripted", "--policy", help="'scripted' (pure-pursuit driver) or a policy checkpoint file."),
+    seed: int = typer.Option(0, "--seed", help="Reset seed of the episode."),
+    max_steps: int = typer.Option(0, "--max-steps", help="Stop after this many steps (default: the env's time limit)."),
+    track: str = typer.Option("", "--track", help="Track name (default: the env's default track)."),
+    every: int = typer.Option(1, "--every", help="Keep every N-th frame (smaller files for long drives)."),
+) -> None:
+    """Drive one episode with the scripted driver or a trained policy and write a top-view animation."""
+    from mixgail.envs.render import record_drive
+
+    if policy != "scripted" and not Path(policy).is_file():
+        raise FileNotFoundError(2, "No such file or directory", policy)
+    rec = record_drive(
+        env or (None if policy != "scripted" else "mixgail/RCCar-v0"),
+        policy,
+        out,
+        seed=seed,
+        max_steps=max_steps or None,
+        track=track or None,
+        every=every,
+    )
+    info = ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
+                     for k, v in rec.final_info.items())
+    ending = "terminated" if rec.terminated else ("truncated" if rec.truncated else "stopped")
+    typer.echo(f"wrote {rec.path} ({rec.frames} frames): {rec.env_id}, {rec.steps} steps, "
+               f"{ending}, return {rec.episode_return:.3f}" + (f", {info}" if info else ""))

@@ -1,0 +1,51 @@
+"""Snapshots of a batched env's full state, for checkpoints that resume bit-for-bit.
+
+A native batched env keeps its whole state in a few numpy buffers plus one
+``numpy.random.Generator`` per sub-env. :func:`snapshot` turns those into checkpoint-safe
+values (tensors and a JSON string: loadable with ``torch.load(weights_only=True)``), and
+:func:`restore` writes them back in place, checking every shape so that a snapshot from
+another env configuration is refused.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+
+from mixgail.errors import MixgailError
+
+
+def snapshot(buffers: Mapping[str, np.ndarray], rngs: list[np.random.Generator] | None) -> dict[str, Any]:
+    """``{"buffers": {name: tensor}, "rngs": JSON of the generators' states}`` (copies)."""
+    return {
+        "buffers": {name: torch.from_numpy(np.array(buf, copy=True)) for name, buf in buffers.items()},
+        # Generator states hold 128-bit integers: JSON keeps them exact.
+        "rngs": json.dumps(None if rngs is None else [g.bit_generator.state for g in rngs]),
+    }
+
+
+def restore(state: Mapping[str, Any], buffers: Mapping[str, np.ndarray]) -> list[np.random.Generator] | None:
+    """Copy a :func:`snapshot` into ``buffers`` (in place); returns the rebuilt generators."""
+    saved = state["buffers"]
+    if set(saved) != set(buffers):
+        raise MixgailError(f"env snapshot holds {sorted(saved)}, this env has {sorted(buffers)}")
+    for name, buf in buffers.items():
+        value = saved[name].numpy()
+        if value.shape != buf.shape or value.dtype != buf.dtype:
+            raise MixgailError(
+                f"env snapshot {name!r} has shape {value.shape} {value.dtype}, this env {buf.shape} {buf.dtype}"
+            )
+        buf[...] = value
+    states = json.loads(state["rngs"])
+    if states is None:
+        return None
+    rngs = []
+    for s in states:
+        gen = np.random.Generator(getattr(np.random, s["bit_generator"])())
+        gen.bit_generator.state = s
+        rngs.append(gen)
+    return rngs

@@ -1,0 +1,139 @@
+"""Top-view rendering, animations and the `mixgail render` command."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from PIL import Image
+
+import mixgail  # noqa: F401  (registers the envs)
+from mixgail.cli import main
+from mixgail.envs.rccar import RCCarEnv
+from mixgail.envs.rccar_vector import RCCarVectorEnv
+from mixgail.envs.render import (
+    CAR_COLOUR,
+    RAY,
+    record_drive,
+    record_policy_gif,
+    render_top_view,
+    write_animation,
+)
+from mixgail.envs.tracks import make_track
+from mixgail.errors import MixgailError
+
+
+def colour_mask(img: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
+    return (img == np.asarray(colour, dtype=np.uint8)).all(axis=-1)
+
+
+def test_image_shape_and_the_car_where_it_should_be():
+    tr = make_track("corridor")
+    s = 20.0
+    (x, y), yaw = tr.point_at(s)[0], tr.heading_at(s)[0]
+    img = render_top_view(tr, np.array([[x, y, yaw]]), size=(240, 320))
+    assert img.shape == (240, 320, 3) and img.dtype == np.uint8
+    empty = render_top_view(tr, np.zeros((0, 3)), size=(240, 320))
+    assert not colour_mask(empty, CAR_COLOUR).any()
+    red = colour_mask(img, CAR_COLOUR)
+    assert red.sum() >= 10  # the car is drawn, and in red
+    # ... at the pixel where the world point (x, y) lands: the whole corridor (bounds plus a
+    # 4% margin) is fitted into the image with y up.
+    x0, y0, x1, y1 = tr.bounds
+    pad = 0.04 * max(x1 - x0, y1 - y0)
+    scale = min(320 / (x1 - x0 + 2 * pad), 240 / (y1 - y0 + 2 * pad))
+    px = 0.5 * (320 - scale * (x1 - x0 + 2 * pad)) + scale * (x - x0 + pad)
+    py = 0.5 * (240 - scale * (y1 - y0 + 2 * pad)) + scale * (y1 + pad - y)
+    rows, cols = np.nonzero(red)
+    assert abs(cols.mean() - px) < 3 and abs(rows.mean() - py) < 3
+    # Only the car's neighbourhood changed.
+    changed = (img != empty).any(axis=-1)
+    rows, cols = np.nonzero(changed)
+    assert np.abs(cols - px).max() < 12 and np.abs(rows - py).max() < 12
+
+
+def test_env_render_shows_car_rays_and_caches_background():
+    env = gym.make("mixgail/RCCar-v0", render_mode="rgb_array", render_size=(200, 300))
+    env.reset(seed=0)
+    for _ in range(40):
+        env.step(np.array([0.0], dtype=np.float32))
+    img = env.render()
+    assert img.shape == (200, 300, 3)
+    assert colour_mask(img, CAR_COLOUR).sum() >= 5
+    assert colour_mask(img, RAY).sum() >= 20
+    assert np.array_equal(env.render(), img)  # rendering does not change state
+    venv = RCCarVectorEnv(3, render_mode="rgb_array")
+    venv.reset(seed=0)
+    assert venv.render().shape == (400, 400, 3)
+
+
+def test_render_without_mode_returns_none():
+    env = RCCarEnv()
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+
+
+def test_bad_render_arguments():
+    tr = make_track("oval", scale="rc")
+    with pytest.raises(ValueError, match="size"):
+        render_top_view(tr, np.zeros((1, 3)), size=(0, 10))
+    with pytest.raises(ValueError, match="rays"):
+        render_top_view(tr, np.zeros((1, 3)), rays=np.zeros((2, 5, 2)))
+
+
+def test_write_gif_and_formats(tmp_path: Path):
+    frames = [np.full((20, 30, 3), v, dtype=np.uint8) for v in (0, 120, 250)]
+    path = write_animation(frames, tmp_path / "a.gif", fps=10)
+    with Image.open(path) as im:
+        assert im.n_frames == 3 and im.size == (30, 20)
+    with pytest.raises(MixgailError, match="use .gif or .mp4"):
+        write_animation(frames, tmp_path / "a.avi")
+    with pytest.raises(MixgailError, match="no frames"):
+        write_animation([], tmp_path / "b.gif")
+    if importlib.util.find_spec("imageio_ffmpeg") is None:
+        with pytest.raises(MixgailError, match="imageio-ffmpeg"):
+            write_animation(frames, tmp_path / "a.mp4")
+
+
+def test_record_drive_scripted(tmp_path: Path):
+    rec = record_drive("RCCar-v0", "scripted", tmp_path / "d.gif", seed=1, max_steps=30, every=2)
+    assert rec.env_id == "mixgail/RCCar-v0" and rec.steps == 30 and rec.frames == 16
+    assert not rec.terminated and rec.final_info["progress"] > 0
+    with Image.open(rec.path) as im:
+        assert im.n_frames == 16 and im.size == (400, 400)
+
+
+def test_cli_render_scripted_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture):
+    out = tmp_path / "drive.gif"
+    code = main(["render", "--env", "mixgail/RCCar-v0", "--policy", "scripted", "--out",
+                 str(out), "--seed", "2", "--max-steps", "25", "--track", "oval"])
+    assert code == 0 and out.is_file()
+    assert "25 steps" in capsys.readouterr().out
+    assert main(["render", "--out", str(tmp_path / "x.gif"), "--track", "monza"]) == 1
+    assert "known tracks" in capsys.readouterr().err
+    assert main(["render", "--out", str(tmp_path / "x.gif"), "--env", "Nope-v0"]) == 1
+    assert "unknown env" in capsys.readouterr().err
+    assert main(["render", "--out", str(tmp_path / "x.gif"), "--policy", "missing.pt"]) == 1
+    assert "missing.pt" in capsys.readouterr().err
+
+
+def test_cli_render_checkpoint(tmp_path: Path, capsys: pytest.CaptureFixture):
+    torch = pytest.importorskip("torch")
+    from mixgail.nets.policy import Policy
+
+    env = gym.make("mixgail/RCCar-v0")
+    torch.manual_seed(0)
+    policy = Policy.for_env("mixgail/RCCar-v0", env.observation_space, env.action_space)
+    ckpt = tmp_path / "policy.pt"
+    policy.save(ckpt)
+    out = tmp_path / "policy.gif"
+    # --env defaults to the checkpoint's env.
+    assert main(["render", "--policy", str(ckpt), "--out", str(out), "--max-steps", "10"]) == 0
+    assert out.is_file() and "mixgail/RCCar-v0" in capsys.readouterr().out
+    # A loaded policy object works too (what the demo calls).
+    rec = record_policy_gif("mixgail/RCCar-v0", policy, tmp_path / "obj.gif", seed=1, max_steps=5)
+    assert rec.steps == 5 and rec.frames == 6
