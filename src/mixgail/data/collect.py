@@ -351,10 +351,12 @@ def collect(
     num_envs: int = 1,
     max_env_steps: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    env_kwargs: dict | None = None,
 ) -> Demonstrations:
     """What ``mixgail collect`` does before saving: make the env and the source, collect.
 
-    See :func:`collect_demonstrations` and :func:`make_source` for the arguments.
+    See :func:`collect_demonstrations` and :func:`make_source` for the arguments;
+    ``env_kwargs`` go to the env constructor and are recorded with the dataset.
     """
     from mixgail.envs.make import make_vec_env, resolve_env_id
 
@@ -363,12 +365,12 @@ def collect(
     if label not in LABELS:
         raise MixgailError(f"--label must be one of {', '.join(LABELS)}, got {label!r}")
     env_id = resolve_env_id(env_id)
-    env = make_vec_env(env_id, num_envs)
+    env = make_vec_env(env_id, num_envs, **(env_kwargs or {}))
     try:
         source = make_source(env, env_id, policy, noise, speed_scale, deterministic, seed)
         return collect_demonstrations(
             env, source, num_pairs, label, seed, env_id, crashed_only, max_env_steps,
-            progress=progress,
+            env_kwargs=env_kwargs, progress=progress,
         )  # fmt: skip
     finally:
         env.close()

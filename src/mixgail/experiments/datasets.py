@@ -29,17 +29,19 @@ Log = Callable[[str], None]
 
 
 def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, policy: str = "scripted",
-                   log: Log = print) -> Path:
+                   log: Log = print, env_kwargs: dict | None = None) -> Path:
     """``data_dir/expert_<pairs>``: exactly ``pairs`` expert pairs (made if missing)."""
     path = data_dir / f"expert_{pairs}"
     if not path.exists():
         log(f"collecting {pairs:,} expert pairs on {env} ({policy})")
-        demos = collect(env, policy, pairs, "expert", seed=seed, num_envs=8, deterministic=policy != "scripted")
+        demos = collect(env, policy, pairs, "expert", seed=seed, num_envs=8, deterministic=policy != "scripted",
+                        env_kwargs=env_kwargs)
         save_demonstrations(demos, path)
     return path
 
 
-def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000, log: Log = print) -> Path:
+def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000, log: Log = print,
+                    env_kwargs: dict | None = None) -> Path:
     """An under-trained policy checkpoint that crashes (made once; see the module doc)."""
     from mixgail.evaluation import evaluate
     from mixgail.nets.policy import Policy
@@ -54,13 +56,13 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     log(f"training an under-trained PPO policy on {env} for {train_steps:,} steps (negative demonstrations)")
     config = ExpertConfig(
         env=env, algo="ppo", steps=train_steps, seed=seed, checkpoint_every=max(train_steps // 10, 1),
-        eval_every=train_steps, eval_episodes=4,
+        eval_every=train_steps, eval_episodes=4, env_kwargs=dict(env_kwargs or {}),
     )
     train_expert(config, run, resume=(run / "config.json").exists() and not (run / "policy.pt").exists())
     candidates = []
     for ckpt in sorted((run / "checkpoints").glob("policy_*.pt"), key=lambda p: int(p.stem.split("_")[1])):
         policy = Policy.load(ckpt, env_id=env)
-        result = evaluate(env, policy, episodes=8, seed=seed + 1)
+        result = evaluate(env, policy, episodes=8, seed=seed + 1, env_kwargs=env_kwargs)
         crash = _crash_rate(result)
         candidates.append({"checkpoint": str(ckpt), "return_mean": float(result["return_mean"]), "crash_rate": crash})
     if not candidates:
@@ -88,13 +90,14 @@ def _crash_rate(result: dict) -> float:
 
 
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,
-                     log: Log = print) -> Path:
+                     log: Log = print, env_kwargs: dict | None = None) -> Path:
     """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from crashing drives."""
     path = data_dir / f"negative_{pairs}"
     if not path.exists():
-        source = negative_source(env, data_dir, train_steps, log=log)
+        source = negative_source(env, data_dir, train_steps, log=log, env_kwargs=env_kwargs)
         log(f"collecting {pairs:,} negative pairs (crashed episodes only) from {source.name}")
-        demos = collect(env, str(source), pairs, "negative", seed=seed, crashed_only=True, num_envs=8)
+        demos = collect(env, str(source), pairs, "negative", seed=seed, crashed_only=True, num_envs=8,
+                        env_kwargs=env_kwargs)
         save_demonstrations(demos, path)
     return path
 

@@ -35,8 +35,7 @@ def run_demo(out: str | Path, quick: bool = False, workers: int | None = None) -
     out = Path(out)
     settings = SETTINGS["quick" if quick else "default"]
     preset = make_preset("table3", ENV, settings["steps"])
-    overrides = {"eval_every": max(settings["steps"] // 10, 2048)}
-    report, _ = run_experiment(preset, settings["seeds"], out, workers=workers, overrides=overrides)
+    report, _ = run_experiment(preset, settings["seeds"], out, workers=workers)
     print()
     print(render_markdown(report))
     for method in preset.methods:

@@ -36,7 +36,7 @@ DEFAULT_STEPS = {"mixgail/RCCar-v0": 500_000, "mixgail/Racing-v0": 2_000_000, "m
 
 DEFAULT_TRAIN = {
     # RC car: short episodes, a few thousand demo pairs.
-    "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 10_240, "eval_episodes": 5},
+    "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 4_096, "eval_episodes": 5},
     "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 4},
     "mixgail/Torcs-v0": {"num_envs": 2, "rollout_steps": 1024, "eval_every": 40_960, "eval_episodes": 2},
 }
@@ -67,6 +67,8 @@ class Preset:
     env: str
     methods: tuple[MethodSpec, ...]
     steps: int
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Env constructor arguments shared by the data and every run."""
 
 
 PRESETS = ("table1", "table2", "table3")
@@ -76,7 +78,7 @@ def _scaled(count: int, scale: float) -> int:
     return max(1, int(round(count * scale)))
 
 
-def make_preset(name: str, env: str, steps: int | None = None) -> Preset:
+def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[str, Any] | None = None) -> Preset:
     """The methods of Table I, II or III for ``env`` (see the module docstring for sizes).
 
     - table1: GAIL (2x the expert pairs) vs MixGAIL with conditional eta decay vs MixGAIL with
@@ -92,7 +94,10 @@ def make_preset(name: str, env: str, steps: int | None = None) -> Preset:
         raise MixgailError(f"steps must be > 0, got {budget}")
     if name == "table3":
         scale = base / PAPER_RC_GAIL_PAIRS
-        bc = {"bc_epochs": 50}
+        # Brief BC pretraining, "to initialise and save time" (Section V-B): 5 epochs put the
+        # policy part of the way round the RC circuit (0.2-0.8 progress); 50 epochs already
+        # drive it completely in simulation, which would leave nothing to compare.
+        bc = {"bc_epochs": 5}
         methods = (
             MethodSpec("GAIL", "gail", _scaled(PAPER_RC_GAIL_PAIRS, scale), 0, bc),
             MethodSpec(
@@ -122,7 +127,8 @@ def make_preset(name: str, env: str, steps: int | None = None) -> Preset:
             )
         methods = tuple(methods)
         title = "Table II: MixGAIL at expert:negative ratios 8:2, 7:3, 5:5 (equal total pairs)"
-    return Preset(name=name, title=f"{title} on {env}", env=env, methods=methods, steps=budget)
+    return Preset(name=name, title=f"{title} on {env}", env=env, methods=methods, steps=budget,
+                  env_kwargs=dict(env_kwargs or {}))
 
 NEGATIVE_TRAIN_STEPS = {"mixgail/RCCar-v0": 60_000, "mixgail/Racing-v0": 300_000, "mixgail/Torcs-v0": 300_000}
 """Budget of the short PPO run whose under-trained checkpoints drive the negative demos."""

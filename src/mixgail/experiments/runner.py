@@ -29,12 +29,14 @@ def prepare_data(preset: Preset, out: Path, log: Callable[[str], None] = print) 
     for method in preset.methods:
         key = ("expert", method.expert_pairs)
         if key not in paths:
-            paths[key] = expert_dataset(preset.env, method.expert_pairs, data_dir, log=log)
+            paths[key] = expert_dataset(preset.env, method.expert_pairs, data_dir, log=log, env_kwargs=preset.env_kwargs)
         if method.negative_pairs:
             key = ("negative", method.negative_pairs)
             if key not in paths:
                 steps = NEGATIVE_TRAIN_STEPS.get(preset.env, 100_000)
-                paths[key] = negative_dataset(preset.env, method.negative_pairs, data_dir, steps, log=log)
+                paths[key] = negative_dataset(
+                    preset.env, method.negative_pairs, data_dir, steps, log=log, env_kwargs=preset.env_kwargs
+                )
     for path in sorted(set(paths.values())):
         log("  " + describe(path))
     return paths
@@ -52,6 +54,7 @@ def make_specs(
             fields: dict[str, Any] = {**DEFAULT_TRAIN.get(preset.env, {}), **method.overrides, **(overrides or {})}
             fields.update(
                 label=method.label, algo=method.algo, env=preset.env, steps=preset.steps, seed=seed,
+                env_kwargs=dict(preset.env_kwargs),
                 expert=str(data[("expert", method.expert_pairs)]),
                 negative=str(data[("negative", method.negative_pairs)]) if method.negative_pairs else "",
             )

@@ -180,36 +180,61 @@ def run_sweep(
 
 
 def _run_local(specs: Sequence[RunSpec], workers: int | None, address: str | None, progress: _Progress):
+    """A spawn-context process pool. A worker process that dies (killed, out of memory)
+    breaks the pool: its runs count as failed attempts and a fresh pool takes over. Scripts
+    that call this need the usual ``if __name__ == "__main__":`` guard (spawn re-imports)."""
     import concurrent.futures as cf
     import multiprocessing as mp
 
     workers = max(1, min(workers or os.cpu_count() or 1, len(specs)))
     ctx = mp.get_context("spawn")  # a clean interpreter per worker (no forked torch state)
-    attempts = {s.run_dir: 1 for s in specs}
+    attempts = {s.run_dir: 0 for s in specs}
     by_dir = {s.run_dir: s for s in specs}
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
-        futures = {pool.submit(run_one, s): s.run_dir for s in specs}
+    queue = [s.run_dir for s in specs]
+    while queue:
+        pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+        futures: dict[cf.Future, str] = {}
+
+        def submit(run_dir: str) -> None:
+            attempts[run_dir] += 1
+            futures[pool.submit(run_one, by_dir[run_dir])] = run_dir
+
         try:
-            while futures:
+            for run_dir in queue:
+                submit(run_dir)
+            queue = []
+            while futures and not _broken(pool):
                 done, _ = cf.wait(list(futures), timeout=1.0, return_when=cf.FIRST_COMPLETED)
                 progress.update()
+                retry = []
                 for fut in done:
                     run_dir = futures.pop(fut)
                     try:
                         result = fut.result()
-                    except Exception as exc:  # the worker process itself died
+                    except Exception as exc:  # the worker process died, which breaks the pool
                         result = RunResult(run_dir, "failed", message=f"worker died: {exc}".splitlines()[0])
                     if result.status == "failed" and attempts[run_dir] < 2:
-                        attempts[run_dir] += 1
-                        futures[pool.submit(run_one, by_dir[run_dir])] = run_dir
+                        retry.append(run_dir)
                         continue
                     result.attempts = attempts[run_dir]
                     yield result
+                if _broken(pool):
+                    queue = retry
+                else:
+                    for run_dir in retry:
+                        submit(run_dir)
+            # A broken pool: what is still in it starts again in a fresh one.
+            queue += list(futures.values())
         except KeyboardInterrupt:
             for fut in futures:
                 fut.cancel()
             pool.shutdown(wait=False, cancel_futures=True)
             raise
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _broken(pool) -> bool:
+    return bool(getattr(pool, "_broken", False))
 
 
 def _run_ray(specs: Sequence[RunSpec], workers: int | None, address: str | None, progress: _Progress):

@@ -93,6 +93,17 @@ class AdversarialTrainer:
             raise MixgailError(
                 f"expert data comes from {expert.env_id} but negative data from {negative.env_id}"
             )
+        if negative is not None and negative.env_kwargs != expert.env_kwargs:
+            raise MixgailError(
+                f"expert and negative data come from differently configured envs "
+                f"({expert.env_kwargs} vs {negative.env_kwargs})"
+            )
+        if expert.env_kwargs and config.env_kwargs != expert.env_kwargs:
+            if config.env_kwargs:
+                raise MixgailError(
+                    f"the run's env_kwargs {config.env_kwargs} differ from the data's {expert.env_kwargs}"
+                )
+            config.env_kwargs = dict(expert.env_kwargs)  # the data defines the env
         self.expert = expert
         self.negative = negative if config.uses_negative else None
         self.out_dir = Path(out_dir) if out_dir is not None else None

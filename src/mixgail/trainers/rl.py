@@ -91,6 +91,9 @@ class ExpertConfig:
     """Evaluate every this many env steps (deterministic policy, true reward); 0: only at the end."""
     eval_episodes: int = 10
     """Episodes per evaluation."""
+    eval_seed: int = 1_000_000
+    """Seed of the evaluation episodes; the same for every training seed and every evaluation,
+    so that curves compare policies on the same start states."""
     checkpoint_every: int = 50_000
     """Save checkpoints/policy_<env_steps>.pt every this many env steps; 0: only the final policy."""
     torch_threads: int = 1
@@ -314,9 +317,10 @@ def _policy_step(config: ExpertConfig, run: _Run, batch: RolloutBatch) -> dict[s
 
 
 def _evaluate(config: ExpertConfig, policy: Policy) -> dict[str, float]:
-    # A fixed evaluation seed (far from the training seeds) so that successive evaluations
-    # see the same start states and the curve is not noisier than it needs to be.
-    result = evaluate(config.env, policy, config.eval_episodes, seed=config.seed + 1_000_000,
+    # A fixed evaluation seed (far from the training seeds): successive evaluations and all
+    # training seeds see the same start states, so curves differ by policy, not by luck of the
+    # draw (on Pendulum-v1, 10-episode sets drawn with different seeds differ by ~50 in mean).
+    result = evaluate(config.env, policy, config.eval_episodes, seed=config.eval_seed,
                       env_kwargs=config.env_kwargs)
     stats = {
         "eval_return": result["return_mean"],
