@@ -65,11 +65,13 @@ def test_invalid_config_is_rejected_before_writing(tmp_path):
 
 
 def test_short_ppo_run_improves_on_the_true_reward(tmp_path):
+    # minibatches of 128 (the preset uses 64) halve the update cost and still learn
     config = ExpertConfig.for_env("Pendulum-v1", algo="ppo", steps=40960, seed=0, eval_every=0,
-                                  eval_episodes=2, checkpoint_every=40960)
+                                  eval_episodes=2, checkpoint_every=40960,
+                                  ppo={"minibatch_size": 128})
     final = train_expert(config, tmp_path)
     untrained = Policy.load(tmp_path / "checkpoints" / "policy_0.pt")
     before = evaluate("Pendulum-v1", untrained, episodes=8, seed=123)["return_mean"]
     after = evaluate("Pendulum-v1", Policy.load(final), episodes=8, seed=123)["return_mean"]
-    # an untrained policy scores about -1200; 40k steps of PPO reach about -160 (seed 0)
+    # an untrained policy scores about -1100; these 40k steps reach about -210 (seed 0)
     assert after > before + 500 and after > -400, (before, after)

@@ -31,13 +31,13 @@ ENV_BASE_PAIRS = {
     "mixgail/Torcs-v0": PAPER_TORCS_GAIL_PAIRS,
 }
 
-DEFAULT_STEPS = {"mixgail/RCCar-v0": 500_000, "mixgail/Racing-v0": 2_000_000, "mixgail/Torcs-v0": 2_000_000}
+DEFAULT_STEPS = {"mixgail/RCCar-v0": 200_000, "mixgail/Racing-v0": 1_000_000, "mixgail/Torcs-v0": 1_000_000}
 """Env-step budget per run when ``--steps`` is not given."""
 
 DEFAULT_TRAIN = {
     # RC car: short episodes, a few thousand demo pairs.
     "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 4_096, "eval_episodes": 5},
-    "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 4},
+    "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 2},
     "mixgail/Torcs-v0": {"num_envs": 2, "rollout_steps": 1024, "eval_every": 40_960, "eval_episodes": 2},
 }
 """Training defaults per env, merged under each method's own overrides."""

@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from mixgail.algos.advantage import gae
 from mixgail.algos.bc import bc_pretrain
 from mixgail.algos.critic_fit import fit_critic
 from mixgail.algos.eta import next_eta
@@ -52,6 +51,7 @@ from mixgail.rewards.gail import (
     gradient_affecting_loss,
 )
 from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
+from mixgail.trainers.common import head_advantages, policy_inputs
 from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.scaling import PerformanceScale
 
@@ -194,26 +194,28 @@ class AdversarialTrainer:
             # The episodes cut here are truncations: they bootstrap from next_obs (GAE).
             batch.truncated[-1] |= ~batch.terminated[-1]
         flat = batch.flat()
-        obs, next_obs = _t(flat.obs), _t(flat.next_obs)
+        obs = _t(flat.obs)
         policy_actions = _t(self.policy.to_actor(flat.env_actions)).clamp(-1, 1)
 
         stats = batch.episode_stats()
         stats.update(self.update_discriminator(obs, policy_actions))  # line 3: D_i -> D_{i+1}
         stats.update(self.add_rewards(batch, obs, policy_actions))  # eq. 10, with D_{i+1}
 
-        obs_norm = self.policy.normalizer(obs)
-        next_obs_norm = self.policy.normalizer(next_obs)
-        advantages, returns = self.advantages(batch, obs_norm, next_obs_norm)
+        # Advantages per critic head (V_D and V_C each with its own GAE; eq. 11), combined
+        # A = A_D + eta * A_C (Algorithm 1 line 4) and normalised after combining (TRPO).
+        inputs = policy_inputs(self.policy, batch)
+        advantages, returns, _ = head_advantages(
+            self.critic, batch, inputs, batch.rewards, cfg.gamma, cfg.lam
+        )
         combined = advantages["gail"] + (self.eta * advantages["cor"] if "cor" in advantages else 0.0)
-
-        actions = _t(flat.actions)
-        with torch.no_grad():
-            old_log_prob = self.policy.actor.log_prob(obs_norm, actions)
-        stats.update(trpo_step(self.policy.actor, obs_norm, actions, combined, old_log_prob, self.trpo))
+        stats.update(
+            trpo_step(self.policy.actor, inputs.obs_norm, inputs.actions, _t(combined.reshape(-1)),
+                      inputs.old_log_probs, self.trpo)
+        )
         stats.update(
             fit_critic(
-                self.critic, obs_norm, returns, self.critic_opt, cfg.critic_epochs, cfg.critic_minibatch,
-                generator=self.critic_gen,
+                self.critic, inputs.obs_norm, {k: _t(v.reshape(-1)) for k, v in returns.items()},
+                self.critic_opt, cfg.critic_epochs, cfg.critic_minibatch, generator=self.critic_gen,
             )
         )
         stats.update(self.update_eta())
@@ -276,23 +278,6 @@ class AdversarialTrainer:
             batch.add_reward("cor", r_cor)
             stats["reward/cor_mean"] = float(r_cor.mean())
         return stats
-
-    def advantages(
-        self, batch: RolloutBatch, obs_norm: torch.Tensor, next_obs_norm: torch.Tensor
-    ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
-        """GAE per critic head (each term with its own critic: V_D, V_C; eq. 11)."""
-        shape = (batch.num_steps, batch.num_envs)
-        with torch.no_grad():
-            values = self.critic(obs_norm)
-            next_values = self.critic(next_obs_norm)
-        advantages, returns = {}, {}
-        for name in self.config.reward_terms:
-            adv, ret = gae(
-                batch.rewards[name], values[name].numpy().reshape(shape), next_values[name].numpy().reshape(shape),
-                batch.terminated, batch.truncated, self.config.gamma, self.config.lam,
-            )
-            advantages[name], returns[name] = _t(adv.reshape(-1)), _t(ret.reshape(-1))
-        return advantages, returns
 
     def update_eta(self) -> dict[str, float]:
         """Algorithm 1 line 5: the eta schedule, once per policy step."""

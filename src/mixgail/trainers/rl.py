@@ -2,8 +2,8 @@
 
 One iteration reads top to bottom: rollout -> reward (true ``env`` reward, scaled) ->
 advantages (GAE per critic head) -> policy step (PPO or TRPO) -> critic fit (TRPO) ->
-evaluation / checkpoints -> log. The helpers :func:`policy_inputs` and
-:func:`head_advantages` are shared with the adversarial trainers.
+evaluation / checkpoints -> log. The per-iteration helpers live in
+:mod:`mixgail.trainers.common`, shared with the adversarial trainers.
 
 Outputs in ``out_dir``: ``config.json``, ``progress.csv``, ``tb/`` (TensorBoard),
 ``checkpoints/policy_<env_steps>.pt`` every ``checkpoint_every`` env steps (starting with the
@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from mixgail.algos.advantage import gae
 from mixgail.algos.critic_fit import fit_critic
 from mixgail.algos.ppo import PPOBatch, PPOConfig, ppo_update
 from mixgail.algos.trpo import TRPOConfig, trpo_step
@@ -38,6 +37,7 @@ from mixgail.nets.mlp import activation_by_name
 from mixgail.nets.normalizer import ReturnScaler
 from mixgail.nets.policy import Policy
 from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
+from mixgail.trainers.common import head_advantages, policy_inputs
 
 STATE_KIND = "expert_state"
 ALGOS = ("ppo", "trpo")
@@ -164,63 +164,6 @@ EXPERT_PRESETS: dict[str, dict[str, Any]] = {
                   "eval_every": 100_000, "eval_episodes": 4},
 }
 """Per-env tuned values applied by :meth:`ExpertConfig.for_env` (and so by ``mixgail expert``)."""
-
-
-# ------------------------------------------------------------------ shared iteration helpers
-@dataclass
-class PolicyInputs:
-    """A rollout batch as flat torch tensors for the policy / critic steps (N = T * B)."""
-
-    obs_norm: torch.Tensor
-    """(N, D) observations normalised with the *current* normaliser."""
-    next_obs_norm: torch.Tensor
-    """(N, D) next (final where ended) observations, normalised the same way."""
-    actions: torch.Tensor
-    """(N, A) actor-space actions."""
-    old_log_probs: torch.Tensor
-    """(N,) log pi(actions | obs) under the current actor and normaliser."""
-
-
-def policy_inputs(policy: Policy, batch: RolloutBatch) -> PolicyInputs:
-    """Normalise the batch with the current normaliser and recompute the old log-probs.
-
-    The rollout updates the normaliser after sampling, so the behaviour log-probs stored in
-    the batch refer to slightly different statistics; recomputing them here makes the
-    importance ratio exactly 1 at the start of the policy step.
-    """
-    flat = batch.flat()
-    with torch.no_grad():
-        obs_norm = policy.normalizer(torch.from_numpy(flat.obs))
-        next_obs_norm = policy.normalizer(torch.from_numpy(flat.next_obs))
-        actions = torch.from_numpy(flat.actions)
-        old_log_probs = policy.actor.log_prob(obs_norm, actions)
-    return PolicyInputs(obs_norm, next_obs_norm, actions, old_log_probs)
-
-
-def head_advantages(
-    critic: MultiHeadCritic,
-    batch: RolloutBatch,
-    inputs: PolicyInputs,
-    rewards: dict[str, np.ndarray],
-    gamma: float,
-    lam: float,
-) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """GAE per critic head: ``rewards[name]`` (T, B) with head ``name``.
-
-    Returns:
-        (advantages, returns, values), each {name: (T, B) float32}.
-    """
-    t, b = batch.num_steps, batch.num_envs
-    with torch.no_grad():
-        values = {k: v.numpy().reshape(t, b) for k, v in critic(inputs.obs_norm).items()}
-        next_values = {k: v.numpy().reshape(t, b) for k, v in critic(inputs.next_obs_norm).items()}
-    advantages, returns = {}, {}
-    for name in critic.heads:
-        advantages[name], returns[name] = gae(
-            rewards[name], values[name], next_values[name], batch.terminated, batch.truncated,
-            gamma, lam,
-        )
-    return advantages, returns, values
 
 
 # ------------------------------------------------------------------ the trainer

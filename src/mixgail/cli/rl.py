@@ -1,0 +1,95 @@
+"""`mixgail expert`: train a PPO or TRPO policy on the env's true reward."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import typer
+
+from mixgail.cli.app import app
+from mixgail.errors import MixgailError
+
+RUN_MARKERS = ("config.json", "progress.csv", "state.pt")
+"""Files that mark a directory as a run: only such a directory is replaced by --force."""
+
+
+def _prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
+    """Refuse to touch an existing non-empty directory unless --force (replace) or --resume."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise MixgailError(f"{out} exists and is not a directory")
+    if resume:
+        if not (out / "state.pt").is_file():
+            raise MixgailError(f"cannot resume: {out / 'state.pt'} does not exist")
+        return
+    if not any(out.iterdir()):
+        return
+    if not force:
+        raise MixgailError(f"{out} already exists and is not empty (pass --force to overwrite)")
+    if not any((out / marker).exists() for marker in RUN_MARKERS):
+        raise MixgailError(f"{out} is not a mixgail run directory; refusing to overwrite it with --force")
+    shutil.rmtree(out)
+
+
+@app.command()
+def expert(
+    env: str = typer.Option(..., "--env", help="Env id: RCCar-v0, Racing-v0 or any Gymnasium env with Box actions."),
+    algo: str = typer.Option("ppo", "--algo", help="Policy optimiser: ppo or trpo."),
+    steps: int = typer.Option(..., "--steps", help="Training budget in env steps (summed over sub-envs)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of everything (sub-env i gets seed + i)."),
+    out: Path = typer.Option(..., "--out", help="Run directory to write."),
+    num_envs: int | None = typer.Option(None, "--num-envs", help="Parallel sub-envs (default: the env preset)."),
+    rollout_steps: int | None = typer.Option(None, "--rollout-steps", help="Steps per sub-env per iteration."),
+    checkpoint_every: int | None = typer.Option(
+        None, "--checkpoint-every", help="Save checkpoints/policy_<env_steps>.pt every this many env steps (0: final only)."
+    ),
+    eval_every: int | None = typer.Option(
+        None, "--eval-every", help="Evaluate on the true reward every this many env steps (0: at the end only)."
+    ),
+    eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
+    threads: int = typer.Option(1, "--threads", help="torch threads for this run."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing run directory."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its state.pt."),
+) -> None:
+    """Train an expert with PPO or TRPO on the true reward; writes config.json, progress.csv,
+    TensorBoard logs, checkpoints and policy.pt.
+    """
+    from mixgail.envs.make import resolve_env_id
+    from mixgail.trainers.rl import ExpertConfig, train_expert
+
+    if steps <= 0:
+        raise MixgailError(f"--steps must be > 0, got {steps}")
+    if resume and force:
+        raise MixgailError("--resume and --force contradict each other")
+    resolve_env_id(env)  # unknown env: fail before touching --out
+    overrides = {
+        "num_envs": num_envs,
+        "rollout_steps": rollout_steps,
+        "checkpoint_every": checkpoint_every,
+        "eval_every": eval_every,
+        "eval_episodes": eval_episodes,
+    }
+    config = ExpertConfig.for_env(
+        env, algo=algo, steps=steps, seed=seed, torch_threads=threads,
+        **{k: v for k, v in overrides.items() if v is not None},
+    )  # fmt: skip
+    config.validate()
+    if resume:
+        from mixgail.checkpoint import load_checkpoint
+
+        saved = ExpertConfig.from_dict(load_checkpoint(out / "state.pt", kind="expert_state")["config"])
+        if (saved.env, saved.algo, saved.seed) != (config.env, config.algo, config.seed):
+            raise MixgailError(f"{out} holds a run of {saved.env} / {saved.algo} / seed {saved.seed}; "
+                               "resume it with the same --env, --algo and --seed")
+        config = ExpertConfig.from_dict({**_asdict(saved), "steps": steps})
+    _prepare_out_dir(out, resume, force)
+    policy_path = train_expert(config, out, resume=resume)
+    typer.echo(f"wrote {policy_path}")
+
+
+def _asdict(config: object) -> dict:
+    from dataclasses import asdict
+
+    return asdict(config)  # type: ignore[call-overload]
