@@ -63,6 +63,22 @@ def _t(x: np.ndarray) -> torch.Tensor:
     return torch.as_tensor(x, dtype=torch.float32)
 
 
+class _PhaseClock:
+    """Wall time of each phase of an iteration, logged as ``time/<phase>_s``."""
+
+    def __init__(self) -> None:
+        self._last = time.perf_counter()
+        self._laps: dict[str, float] = {}
+
+    def lap(self, phase: str) -> None:
+        now = time.perf_counter()
+        self._laps[phase] = now - self._last
+        self._last = now
+
+    def stats(self) -> dict[str, float]:
+        return {f"time/{phase}_s": seconds for phase, seconds in self._laps.items()}
+
+
 class AdversarialTrainer:
     """Runs one adversarial imitation method on one env with one seed.
 
@@ -125,7 +141,10 @@ class AdversarialTrainer:
         demo_states = expert.states if self.negative is None else np.concatenate([expert.states, self.negative.states])
         self.disc.set_state_stats(_t(demo_states.mean(0)), _t(demo_states.std(0)))
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr)
-        self.trpo = TRPOConfig(max_kl=config.max_kl, damping=config.damping, entropy_coef=config.entropy_coef)
+        self.trpo = TRPOConfig(
+            max_kl=config.max_kl, damping=config.damping, entropy_coef=config.entropy_coef,
+            fisher_fraction=config.fisher_fraction,
+        )
 
         # Demonstrations in the forms the loop consumes.
         self.expert_obs = _t(expert.obs)
@@ -185,7 +204,9 @@ class AdversarialTrainer:
     def iterate(self) -> dict[str, float]:
         """One iteration of Algorithm 1; returns its flat stats dict."""
         cfg = self.config
+        clock = _PhaseClock()
         batch = collect_rollout(self.env, self.policy, cfg.rollout_steps, self.rollout)
+        clock.lap("rollout")
         self.env_steps += batch.size
         self.iteration += 1
         if self.will_checkpoint and not self._env_has_state:
@@ -199,7 +220,9 @@ class AdversarialTrainer:
 
         stats = batch.episode_stats()
         stats.update(self.update_discriminator(obs, policy_actions))  # line 3: D_i -> D_{i+1}
+        clock.lap("discriminator")
         stats.update(self.add_rewards(batch, obs, policy_actions))  # eq. 10, with D_{i+1}
+        clock.lap("rewards")
 
         # Advantages per critic head (V_D and V_C each with its own GAE; eq. 11), combined
         # A = A_D + eta * A_C (Algorithm 1 line 4) and normalised after combining (TRPO).
@@ -212,15 +235,18 @@ class AdversarialTrainer:
             trpo_step(self.policy.actor, inputs.obs_norm, inputs.actions, _t(combined.reshape(-1)),
                       inputs.old_log_probs, self.trpo)
         )
+        clock.lap("policy")
         stats.update(
             fit_critic(
                 self.critic, inputs.obs_norm, {k: _t(v.reshape(-1)) for k, v in returns.items()},
                 self.critic_opt, cfg.critic_epochs, cfg.critic_minibatch, generator=self.critic_gen,
             )
         )
+        clock.lap("critics")
         stats.update(self.update_eta())
         if self.will_checkpoint and not self._env_has_state:
             self._reset_env_at_checkpoint()
+        stats.update(clock.stats())
         return stats
 
     @property

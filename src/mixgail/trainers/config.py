@@ -82,6 +82,9 @@ class AdversarialConfig:
     """TRPO KL bound delta."""
     damping: float = 0.1
     """TRPO Fisher damping."""
+    fisher_fraction: float = 0.2
+    """Fraction of the batch used for TRPO's Fisher-vector products (the gradient and the
+    line search use all of it); 0.2 is the usual subsampling and 5x cheaper per CG step."""
     entropy_coef: float = 0.0
     """Entropy bonus lambda."""
     eval_every: int = 10_000
@@ -140,6 +143,8 @@ class AdversarialConfig:
             raise MixgailError("gamma must be in (0, 1] and lam in [0, 1]")
         if not (self.max_kl > 0 and self.damping >= 0):
             raise MixgailError("max-kl must be > 0 and damping >= 0")
+        if not (0 < self.fisher_fraction <= 1):
+            raise MixgailError(f"fisher-fraction must be in (0, 1], got {self.fisher_fraction}")
 
     @property
     def uses_negative(self) -> bool:
