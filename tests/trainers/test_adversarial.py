@@ -69,8 +69,7 @@ def test_resume_equals_uninterrupted(tmp_path, pendulum_expert, pendulum_negativ
     second = AdversarialTrainer(_config("mixgail"), pendulum_expert, pendulum_negative, part)
     second.resume()
     second.train()
-    drop = {"time/sps", "time/elapsed"}
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in drop} for r in rows]  # noqa: E731
+    strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]  # noqa: E731
     assert strip(_rows(part / "progress.csv")) == strip(_rows(full / "progress.csv"))
 
 
@@ -102,6 +101,5 @@ def test_resume_equals_uninterrupted_on_a_native_batched_env(tmp_path) -> None:
     resumed = AdversarialTrainer(_config("mixgail", **kw), expert, negative, part)
     resumed.resume()
     resumed.train()
-    drop = {"time/sps", "time/elapsed"}
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in drop} for r in rows]  # noqa: E731
+    strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]  # noqa: E731
     assert strip(_rows(part / "progress.csv")) == strip(_rows(full / "progress.csv"))
