@@ -19,7 +19,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
-from torch.nn.utils import parameters_to_vector, vector_to_parameters
+from torch import nn
+from torch.nn.utils import parameters_to_vector
 
 from mixgail.nets.actor import GaussianActor
 
@@ -45,6 +46,21 @@ class TRPOConfig:
     and the line search always use the full batch."""
     normalize_advantages: bool = True
     """Standardise advantages over the batch before the step."""
+
+
+def _assign(params: list[nn.Parameter], flat: torch.Tensor) -> None:
+    """Write a flat vector into the parameters *in place*.
+
+    (torch's ``vector_to_parameters`` rebinds each ``param.data`` to a slice of the vector,
+    which moves the weights to unaligned memory; MKL's rounding can then differ from a run
+    whose weights were loaded from a checkpoint, and resumed runs would drift.)
+    """
+    offset = 0
+    with torch.no_grad():
+        for p in params:
+            n = p.numel()
+            p.copy_(flat[offset : offset + n].view_as(p))
+            offset += n
 
 
 def conjugate_gradient(
@@ -140,9 +156,11 @@ def trpo_step(
         return _gaussian_kl(ref_mean, ref_log_std, mean, actor.log_std.expand_as(mean))
 
     stride = max(1, round(1.0 / max(config.fisher_fraction, 1e-6)))
-    fisher_obs = obs_norm[::stride]
-    fisher_mean = old_mean[::stride]
-    fisher_log_std = old_log_std[::stride]
+    # Contiguous copies: a strided view would be copied by the GEMM on every product, into
+    # memory whose alignment varies, and MKL's rounding can depend on alignment.
+    fisher_obs = obs_norm[::stride].contiguous()
+    fisher_mean = old_mean[::stride].contiguous()
+    fisher_log_std = old_log_std[::stride].contiguous()
 
     def fisher_vector_product(v: torch.Tensor) -> torch.Tensor:
         kl = mean_kl(fisher_obs, fisher_mean, fisher_log_std)
@@ -159,7 +177,7 @@ def trpo_step(
 
     def set_and_eval(step: torch.Tensor) -> tuple[float, float]:
         """Move to theta_old + step; return (surrogate gain, exact mean KL)."""
-        vector_to_parameters(theta_old + step, params)
+        _assign(params, theta_old + step)
         with torch.no_grad():
             gain = float(surrogate()) - surr_old_value
             kl = float(mean_kl(obs_norm, old_mean, old_log_std))
@@ -188,7 +206,7 @@ def trpo_step(
                 stats["policy/backtracks"] = float(config.backtrack_iters)
     if not accepted:
         # Revert a failed line search (and any trial parameters it left behind).
-        vector_to_parameters(theta_old, params)
+        _assign(params, theta_old)
 
     with torch.no_grad():
         entropy = float(actor.entropy(obs_norm).mean())

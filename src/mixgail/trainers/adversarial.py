@@ -60,7 +60,9 @@ CHECKPOINT_FILE = "checkpoint.pt"
 
 
 def _t(x: np.ndarray) -> torch.Tensor:
-    return torch.as_tensor(x, dtype=torch.float32)
+    """A float32 tensor in torch's own (aligned) memory: results then do not depend on where
+    numpy happened to allocate, which keeps resumed runs bit-identical."""
+    return torch.tensor(x, dtype=torch.float32)
 
 
 class _PhaseClock:

@@ -38,7 +38,9 @@ def policy_inputs(policy: Policy, batch: RolloutBatch) -> PolicyInputs:
     with torch.no_grad():
         obs_norm = policy.normalizer(torch.from_numpy(flat.obs))
         next_obs_norm = policy.normalizer(torch.from_numpy(flat.next_obs))
-        actions = torch.from_numpy(flat.actions)
+        # A copy, not a view of numpy memory: torch-allocated (64-byte aligned) inputs keep
+        # vectorised kernels on the same code path run after run (bit-for-bit resume).
+        actions = torch.tensor(flat.actions)
         old_log_probs = policy.actor.log_prob(obs_norm, actions)
     return PolicyInputs(obs_norm, next_obs_norm, actions, old_log_probs)
 
