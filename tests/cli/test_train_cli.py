@@ -163,4 +163,15 @@ def test_options_dataclass_lists_every_option() -> None:
 
     names = {f.name for f in dataclasses.fields(TrainOptions)}
     assert names == {"algo", "env", "expert", "negative", "eta0", "eta_schedule", "eta_decay", "alpha",
-                     "bc_epochs", "steps", "seed", "out", "resume", "force"}  # fmt: skip
+                     "bc_epochs", "steps", "seed", "out", "resume", "force", "extra"}  # fmt: skip
+
+
+def test_further_config_options_reach_the_config_and_are_checked(tmp_path, capsys) -> None:
+    from mixgail.cli import main
+
+    code = main(["train", "--algo", "gail", "--env", "RCCar-v0", "--expert", str(tmp_path / "none"),
+                 "--steps", "10", "--out", str(tmp_path / "run"), "--reward-form", "logit"])
+    assert code == 1 and "not found" in capsys.readouterr().err  # options parse; the data is missing
+    code = main(["train", "--algo", "bc", "--env", "RCCar-v0", "--expert", str(tmp_path / "none"),
+                 "--steps", "10", "--out", str(tmp_path / "run"), "--num-envs", "4"])
+    assert code == 1 and "--num-envs" in capsys.readouterr().err

@@ -42,6 +42,8 @@ class TrainOptions:
     out: Path
     resume: bool
     force: bool
+    extra: tuple[tuple[str, object], ...] = ()
+    """Further AdversarialConfig fields given on the command line (name, value)."""
 
     def validate(self) -> None:
         """Checks that need no file or env (one-line MixgailError each)."""
@@ -72,6 +74,9 @@ class TrainOptions:
                 )
             if self.resume:
                 raise MixgailError("--resume is not supported for --algo bc (rerun it with --force)")
+            if self.extra:
+                names = ", ".join("--" + k.replace("_", "-") for k, _ in self.extra)
+                raise MixgailError(f"{names} do(es) not apply to --algo bc")
         elif self.algo == "gail" and self.negative is not None:
             raise MixgailError("--algo gail does not use negative demonstrations (drop --negative)")
 
@@ -140,6 +145,7 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
         algo=options.algo, env=env_id, steps=options.steps, seed=options.seed,
         expert=str(options.expert), negative=str(options.negative or ""),
         **{k: v for k, v in given.items() if v is not None},
+        **dict(options.extra),
     )  # fmt: skip
     # Read both datasets once up front so that bad data fails before --force deletes anything.
     load_demonstrations(options.expert, env=env_id)
@@ -183,12 +189,26 @@ def train(
     bc_epochs: int | None = typer.Option(None, "--bc-epochs", help="BC pretraining epochs (adversarial methods)."),
     resume: bool = typer.Option(False, "--resume", help="Continue a killed run from its last checkpoint."),
     force: bool = typer.Option(False, "--force", help="Replace an existing run directory."),
+    reward_form: str | None = typer.Option(None, "--reward-form", help="Policy reward from D: -logD | log(1-D) | logit."),
+    cor_form: str | None = typer.Option(None, "--cor-form", help="CoR form: kernel-ratio | pairwise | nearest."),
+    cor_method: str | None = typer.Option(None, "--cor-method", help="CoR computation method (exact, ...)."),
+    num_envs: int | None = typer.Option(None, "--num-envs", help="Parallel sub-envs of the batched env."),
+    rollout_steps: int | None = typer.Option(None, "--rollout-steps", help="Steps per sub-env per iteration."),
+    eval_every: int | None = typer.Option(None, "--eval-every", help="Evaluate every this many env steps."),
+    eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
+    threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
 ) -> None:
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
+    extra = {
+        "reward_form": reward_form, "cor_form": cor_form, "cor_method": cor_method, "num_envs": num_envs,
+        "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
+        "torch_threads": threads,
+    }  # fmt: skip
     run_training(
         TrainOptions(
             algo=algo, env=env, expert=expert, negative=negative, eta0=eta0,
             eta_schedule=eta_schedule, eta_decay=eta_decay, alpha=alpha, bc_epochs=bc_epochs,
             steps=steps, seed=seed, out=out, resume=resume, force=force,
+            extra=tuple((k, v) for k, v in extra.items() if v is not None),
         )  # fmt: skip
     )
