@@ -20,6 +20,13 @@ def register_envs() -> None:
             vector_entry_point="mixgail.envs.racing_vector:RacingVectorEnv",
             max_episode_steps=2000,
         ),
+        # The real TORCS (Debian's package + the bridge robot, `mixgail torcs install`); the
+        # module is imported only when the env is made, so nothing else depends on TORCS.
+        "mixgail/Torcs-v0": dict(
+            entry_point="mixgail.envs.torcs.env:TorcsEnv",
+            vector_entry_point="mixgail.envs.torcs.vector:TorcsVectorEnv",
+            max_episode_steps=5000,
+        ),
     }
     for env_id, kwargs in specs.items():
         if env_id not in gym.registry:

@@ -168,6 +168,10 @@ def make_scripted_driver(env: Any, noise: float = 0.0, speed_scale: float = 1.0,
         raise MixgailError(f"speed_scale must be a finite number > 0, got {speed_scale!r}")
     bases = _base_envs(env)
     module = type(bases[0]).__module__
+    if module.startswith("mixgail.envs.torcs"):
+        from mixgail.envs.torcs.driver import TorcsScriptedDriver  # lazy: needs TORCS only here
+
+        return TorcsScriptedDriver(env, noise=noise, speed_scale=speed_scale, seed=seed)
     if module.startswith("mixgail.envs.racing"):
         from mixgail.envs.racing_driver import (
             RacingScriptedDriver,  # lazy: optional module

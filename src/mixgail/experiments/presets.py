@@ -5,13 +5,19 @@ TORCS (Tables I-II: GAIL 48,798 expert pairs) and the RC car (Table III: GAIL 4,
 has a base, the GAIL expert-pair count it plays the role of:
 
     mixgail/RCCar-v0   4,510   (the RC car experiment)
-    mixgail/Racing-v0  48,798  (the TORCS experiments)
-    mixgail/Torcs-v0   48,798
+    mixgail/Racing-v0  12,200  (the TORCS experiments, at a quarter of their size)
+    mixgail/Torcs-v0   12,200
     any other env      4,510
 
 and every count of a table is multiplied by base / (that table's own GAIL count), rounded.
-So Table III on RCCar-v0 uses exactly 4,510 vs 2,255 + 2,255, Table I on Racing-v0 exactly
-48,798 vs 24,588 + 24,339, and Table I on RCCar-v0 4,510 vs 2,272 + 2,249.
+So Table III on RCCar-v0 uses exactly 4,510 vs 2,255 + 2,255, Table I on Racing-v0 12,200 vs
+6,147 + 6,085, and Table I on RCCar-v0 4,510 vs 2,272 + 2,249.
+
+Why a quarter for the racing envs: 12,200 pairs are six full 100 s drives of Racing-v0, which
+cover its circuit many times over, and exact CoR costs |s_E| + |s_N| kernel evaluations per
+rollout state, so the TORCS-size sets (48,927 states) would make a MixGAIL iteration about
+four times slower than a GAIL one on this 2-core machine. Pass other sizes with your own
+preset (``make_preset(...)`` then ``dataclasses.replace``), or use the sub-linear CoR.
 """
 
 from __future__ import annotations
@@ -27,8 +33,8 @@ PAPER_MG_EXPERT, PAPER_MG_NEGATIVE = 24_588, 24_339  # Table I's MixGAIL data (T
 
 ENV_BASE_PAIRS = {
     "mixgail/RCCar-v0": PAPER_RC_GAIL_PAIRS,
-    "mixgail/Racing-v0": PAPER_TORCS_GAIL_PAIRS,
-    "mixgail/Torcs-v0": PAPER_TORCS_GAIL_PAIRS,
+    "mixgail/Racing-v0": 12_200,
+    "mixgail/Torcs-v0": 12_200,
 }
 
 DEFAULT_STEPS = {"mixgail/RCCar-v0": 200_000, "mixgail/Racing-v0": 1_000_000, "mixgail/Torcs-v0": 1_000_000}

@@ -1,0 +1,265 @@
+"""TORCS backend speed: lockstep steps/s, scaling to 2 cores, reset, spawn, clean-up on kill -9.
+
+Measures (issue 6 targets in brackets):
+
+* **one instance** [>= 30,000 steps/s]: one TORCS process with a trivial controller (SCR's
+  "simple driver": steer along the track towards the middle, constant throttle; episodes
+  reset when they end), TORCS and the controller pinned to the same CPU. Reported at three
+  levels: the raw lockstep (:class:`TorcsWorker`), the unwrapped ``TorcsEnv`` and the
+  ``gymnasium.make`` env with its wrappers.
+* **two instances on two cores** [>= 1.8x one]: (a) two controller processes, each pinned
+  with its TORCS to its own CPU (the same measure as the one-instance figure); (b) one
+  ``TorcsVectorEnv(num_envs=2)`` (one Python controller, two pinned TORCS processes).
+* **reset** [median <= 5 ms]: the in-process reset (RESET to the next episode's first
+  observation), after episodes of 20 steps.
+* **spawn** [<= 20 ms]: ``torcs-bin`` launch to the first observation.
+* **kill -9** [no torcs-bin after 1 s]: a Python process with a 2-worker vector env is killed
+  with SIGKILL; time until both its torcs-bin processes are gone.
+
+    python bench/torcs_speed.py [--steps 20000] [--quick]
+
+Writes bench/results/torcs_speed.json. Figures taken on a machine shared with other jobs
+are only indicative (the JSON records the load average).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import platform
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import mixgail  # noqa: F401  (registers the envs)
+from mixgail.envs.torcs.env import make_config
+from mixgail.envs.torcs.install import find_torcs
+from mixgail.envs.torcs.worker import TorcsWorker
+
+TRACK = "g-track-1"
+
+
+def _simple_driver(obs: np.ndarray) -> tuple[float, float, float]:
+    """SCR's simple driver: the trivial controller of the benchmark."""
+    return (obs[0] * math.pi - 0.5 * obs[20]) / 0.366, 0.5, 0.0
+
+
+def _worker(cpu: int | None) -> TorcsWorker:
+    cfg, category = make_config({"track": TRACK})
+    return TorcsWorker(find_torcs(), cfg, category, cpu=cpu)
+
+
+def _pin_self(cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+
+
+def lockstep_rate(steps: int, cpu: int | None = 0) -> dict[str, float]:
+    """Raw lockstep steps/s of one worker (controller pinned with TORCS to ``cpu``)."""
+    _pin_self(cpu)
+    w = _worker(cpu)
+    rng = np.random.default_rng(0)
+    try:
+        r = w.reset(rng)
+        for _ in range(200):  # warm up
+            r = w.step(*_simple_driver(r.obs))
+        t0 = time.perf_counter()
+        episodes = 0
+        for _ in range(steps):
+            r = w.step(*_simple_driver(r.obs))
+            if r.end:
+                r = w.reset(rng)
+                episodes += 1
+        dt = time.perf_counter() - t0
+    finally:
+        w.close()
+    return {"steps_per_s": steps / dt, "episodes": episodes}
+
+
+def _child_rate(args: tuple[int, int, Any]) -> None:
+    steps, cpu, queue = args
+    queue.put(lockstep_rate(steps, cpu)["steps_per_s"])
+
+
+def two_process_rate(steps: int) -> float:
+    """Total steps/s of two controller processes, each pinned with its TORCS to its CPU."""
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    cpus = sorted(os.sched_getaffinity(0))[:2]
+    procs = [ctx.Process(target=_child_rate, args=((steps, c, q),)) for c in cpus]
+    for p in procs:
+        p.start()
+    rates = [q.get(timeout=600) for _ in procs]
+    for p in procs:
+        p.join()
+    return float(sum(rates))
+
+
+def env_rates(steps: int) -> dict[str, float]:
+    """Steps/s of the unwrapped and the gymnasium.make env (TORCS and Python on CPU 0)."""
+    import gymnasium as gym
+
+    _pin_self(0)
+    out = {}
+    env = gym.make("mixgail/Torcs-v0", track=TRACK, cpu=0)
+    try:
+        for name, e in (("env_unwrapped", env.unwrapped), ("env_wrapped", env)):
+            obs, _ = e.reset(seed=0)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                obs, r, te, tr, _ = e.step(np.asarray(_simple_driver(obs), dtype=np.float32))
+                if te or tr:
+                    obs, _ = e.reset()
+            out[name] = steps / (time.perf_counter() - t0)
+    finally:
+        env.close()
+    return out
+
+
+def vector_rate(steps: int) -> float:
+    """Env steps/s of TorcsVectorEnv(num_envs=2) (both TORCS pinned, Python free)."""
+    from mixgail.envs.torcs.vector import TorcsVectorEnv
+
+    os.sched_setaffinity(0, set(os.sched_getaffinity(0)) | set(range(os.cpu_count() or 1)))
+    env = TorcsVectorEnv(num_envs=2, track=TRACK)
+    try:
+        obs, _ = env.reset(seed=0)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            a = np.array([_simple_driver(o) for o in obs], dtype=np.float32)
+            obs, *_ = env.step(a)
+        return 2 * steps / (time.perf_counter() - t0)
+    finally:
+        env.close()
+
+
+def reset_times(n: int) -> list[float]:
+    """In-process reset durations (s) after 20-step episodes."""
+    _pin_self(0)
+    w = _worker(0)
+    rng = np.random.default_rng(0)
+    out = []
+    try:
+        r = w.reset(rng)
+        for _ in range(n):
+            for _ in range(20):
+                r = w.step(*_simple_driver(r.obs))
+            t0 = time.perf_counter()
+            r = w.reset(rng)
+            out.append(time.perf_counter() - t0)
+    finally:
+        w.close()
+    return out
+
+
+def spawn_times(n: int) -> list[float]:
+    """torcs-bin launch to first observation (s)."""
+    _pin_self(0)
+    w = _worker(0)
+    rng = np.random.default_rng(0)
+    out = []
+    try:
+        for _ in range(n):
+            w.process.kill()
+            t0 = time.perf_counter()
+            w.process.spawn()
+            w.wait_ready()
+            w.send_reset(rng)
+            w._recv_first()
+            out.append(time.perf_counter() - t0)
+    finally:
+        w.close()
+    return out
+
+
+def kill9_cleanup() -> float:
+    """Seconds until the torcs-bin processes of a SIGKILLed Python process are gone."""
+    code = textwrap.dedent(f"""
+        import sys, mixgail
+        from mixgail.envs.torcs.vector import TorcsVectorEnv
+        env = TorcsVectorEnv(num_envs=2, track={TRACK!r})
+        env.reset(seed=0)
+        print(" ".join(str(w.process.proc.pid) for w in env.workers), flush=True)
+        sys.stdin.read()
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    pids = [int(p) for p in proc.stdout.readline().split()]
+    proc.kill()
+    t0 = time.perf_counter()
+    proc.wait()
+
+    def running(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split(")")[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    while any(running(p) for p in pids):
+        if time.perf_counter() - t0 > 10:
+            return float("inf")
+        time.sleep(0.0005)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
+    args = ap.parse_args()
+    steps = 3000 if args.quick else args.steps
+    load0 = os.getloadavg()
+    one = lockstep_rate(steps)["steps_per_s"]
+    print(f"one instance, raw lockstep:       {one:10,.0f} steps/s  [target >= 30,000]")
+    envs = env_rates(steps // 2)
+    print(f"one instance, TorcsEnv unwrapped: {envs['env_unwrapped']:10,.0f} steps/s")
+    print(f"one instance, gymnasium.make env: {envs['env_wrapped']:10,.0f} steps/s")
+    two = two_process_rate(steps)
+    print(f"two instances, 2 processes:       {two:10,.0f} steps/s = {two / one:.2f}x  "
+          "[target >= 1.8x]")
+    vec = vector_rate(steps // 2)
+    print(f"two instances, TorcsVectorEnv(2): {vec:10,.0f} env steps/s = {vec / one:.2f}x")
+    resets = reset_times(50 if args.quick else 200)
+    print(f"reset: median {1e3 * np.median(resets):.2f} ms, p90 {1e3 * np.quantile(resets, 0.9):.2f} ms"
+          "  [target median <= 5 ms]")
+    spawns = spawn_times(5 if args.quick else 20)
+    print(f"spawn to first observation: median {1e3 * np.median(spawns):.1f} ms, "
+          f"min {1e3 * min(spawns):.1f} ms  [target <= 20 ms]")
+    gone = kill9_cleanup()
+    print(f"kill -9 of the controller: torcs-bin gone after {1e3 * gone:.1f} ms  [target <= 1 s]")
+    result = {
+        "track": TRACK,
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                    "loadavg_before": load0, "loadavg_after": os.getloadavg()},
+        "one_instance_steps_per_s": one,
+        "one_instance_env_unwrapped_steps_per_s": envs["env_unwrapped"],
+        "one_instance_env_wrapped_steps_per_s": envs["env_wrapped"],
+        "two_processes_steps_per_s": two,
+        "two_processes_speedup": two / one,
+        "vector_env_2_steps_per_s": vec,
+        "vector_env_2_speedup": vec / one,
+        "reset_ms_median": 1e3 * float(np.median(resets)),
+        "reset_ms_p90": 1e3 * float(np.quantile(resets, 0.9)),
+        "spawn_ms_median": 1e3 * float(np.median(spawns)),
+        "spawn_ms_min": 1e3 * float(min(spawns)),
+        "kill9_cleanup_ms": 1e3 * gone,
+        "targets": {"one_instance_steps_per_s": 30000, "two_instance_speedup": 1.8,
+                    "reset_ms_median": 5, "spawn_ms": 20, "kill9_cleanup_ms": 1000},
+    }
+    out = Path(__file__).parent / "results" / "torcs_speed.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,195 @@
+"""``mixgail/Torcs-v0``: the real TORCS simulator (Debian's torcs 1.3.7), headless, in lockstep."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from mixgail.envs.racing import action_space, observation_space
+from mixgail.envs.torcs import protocol as P
+from mixgail.envs.torcs.config import TorcsConfig
+from mixgail.envs.torcs.install import find_torcs, installed_cars, installed_tracks
+from mixgail.envs.torcs.worker import TorcsWorker
+from mixgail.errors import MixgailError
+
+__all__ = ["TorcsEnv", "make_config", "check_action", "TERMINAL_ENDS", "TRUNCATING_ENDS"]
+
+TERMINAL_ENDS = frozenset({P.END_WALL, P.END_OFFTRACK, P.END_BACKWARDS, P.END_STALL,
+                           P.END_FINISHED, P.END_DAMAGE, P.END_FUEL})
+"""Ends caused by the car's state: ``terminated``."""
+TRUNCATING_ENDS = frozenset({P.END_TORCS, P.END_FAILURE})
+"""Ends imposed from outside the car's state (TORCS's lap-time limit or removal of the car, a
+lost TORCS process): ``truncated``, so learners bootstrap from the last observation."""
+
+
+def make_config(config: dict[str, Any]) -> tuple[TorcsConfig, str]:
+    """A validated :class:`TorcsConfig` and the track's category.
+
+    Raises:
+        MixgailError: bad parameters, TORCS not installed, unknown track or car.
+    """
+    try:
+        cfg = TorcsConfig(**config)
+    except TypeError as exc:
+        raise MixgailError(f"Torcs-v0: {exc}") from None
+    category = cfg.check_installed(installed_tracks(), installed_cars())
+    return cfg, category
+
+
+def check_action(action: Any) -> tuple[float, float, float]:
+    """``(steer, throttle, brake)`` from a (3,) action.
+
+    Raises:
+        ValueError: wrong shape, non-numeric, NaN or inf (never clipped away silently).
+    """
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"Torcs-v0: action must be numeric with shape (3,), got {action!r}") from None
+    if a.shape != (3,):
+        raise ValueError(f"Torcs-v0: action must have shape (3,), got {a.shape}")
+    steer, throttle, brake = a.tolist()
+    if not (math.isfinite(steer) and math.isfinite(throttle) and math.isfinite(brake)):
+        raise ValueError(f"Torcs-v0: action contains NaN or inf: {a}")
+    return steer, throttle, brake
+
+
+class TorcsEnv(gym.Env):
+    """A car in the real TORCS racing simulator, observed through the 29 TORCS sensors.
+
+    ## Description
+    Debian's stock ``torcs`` 1.3.7 runs a practice race from the console (no window, OpenGL
+    or sound) with mixgail's bridge robot at the wheel. Every 0.02 s of simulated time (one
+    env step: TORCS's robot period) the robot sends the sensors and waits for the action, so
+    TORCS runs as fast as the CPU allows (tens of thousands of steps per second). A reset
+    ends the race in-process and starts the next one (a few ms); TORCS is relaunched only
+    when it dies. Build the robot once with ``mixgail torcs install``.
+
+    ## Action Space
+    ``Box([-1, 0, 0], [1, 1, 1], (3,), float32)``: steer (+1 = full left: TORCS's steering
+    lock of the car), throttle, brake, as in Racing-v0. The gears are automatic (the robot
+    shifts up near the rev limit and down when the lower gear has room). Finite values outside
+    the bounds are clipped; NaN or inf raise ``ValueError``.
+
+    ## Observation Space
+    ``Box((29,), float32)``, Racing-v0's layout and scaling: 0 ``angle / pi`` (track axis
+    minus car heading); 1-19 range finders at -90..+90 degrees (clockwise: 1 looks left, 10
+    ahead, 19 right), distance to the main track's edge / 200 m, ray-cast by the robot along
+    the connected track segments (a road that crosses this one is not an edge; all 0 while the
+    car's centre is off the track); 20 ``trackPos`` (+1 left edge, -1 right edge, clipped to
+    [-2, 2]); 21-23 speed x, y, z in the car frame, km/h / 300; 24-27 wheel spin rates (FR,
+    FL, RR, RL) rad/s / 100; 28 engine rpm / 10000.
+
+    ## Rewards
+    The true reward (evaluation and experts only), Racing-v0's form on TORCS's values after
+    the step: ``r = v cos(angle) - |v sin(angle)| - v |trackPos|`` with ``v`` the forward
+    speed in km/h, ``angle`` in rad, ``trackPos`` unclipped. 200 km/h on the centre line earns
+    200 per step (0.02 s).
+
+    ## Starting State
+    ``start_distance`` m from the start line (None: the track's grid, just before the line)
+    plus ``U(-1, 1) * start_distance_noise``, ``start_lateral + U(-1, 1) *
+    start_lateral_noise`` m left of the centre line, turned ``start_heading + U(-1, 1) *
+    start_heading_noise`` rad from the track direction; at rest. The draws come from
+    ``self.np_random`` (lateral, heading, distance, on every reset). TORCS itself is
+    deterministic: same seed and actions, same trajectory.
+
+    ## Episode End
+    Terminated on wall contact (TORCS's wall-collision flag; ``end_on_wall``), when the car's
+    centre leaves the main track by more than ``offtrack_margin`` m, when driving backwards
+    (pointing against the track for ``backward_steps`` steps in a row, or ``backward_distance``
+    m behind the furthest point reached), when stalled (slower than ``stall_speed`` km/h for
+    ``stall_steps`` steps in a row), after ``max_laps`` laps' distance, when the damage exceeds
+    ``max_damage`` (or TORCS declares the car broken), and out of fuel. Truncated at the time
+    limit (registration: 5000 steps = 100 s), when TORCS ends the episode on its own (lap-time
+    limit, removal of the car) and when the TORCS process dies (``info["torcs_failure"]``; the
+    next reset relaunches it).
+
+    ## Info
+    TORCS's raw SI values: ``x, y, z`` (m), ``yaw``, ``angle`` (rad), ``speed_x, speed_y,
+    speed_z`` (m/s), ``yaw_rate`` (rad/s), ``to_middle`` (m, + left), ``track_width``,
+    ``track_pos``, ``dist_from_start`` (m), ``rpm``, ``gear``, ``damage``, ``fuel`` (l), lap
+    times ``cur_lap_time, last_lap_time, best_lap_time`` (s), ``sim_time`` (s); episode facts:
+    ``distance_raced`` (m), ``progress`` (laps' fraction), ``lap`` (completed laps' distance),
+    ``speed_kmh``; collision bits of this step ``wall_contact``, ``car_contact``, ``offtrack``;
+    ``collision`` (the episode ended at a wall or off the track), ``collisions`` (wall
+    contacts this episode), ``end`` (0 running, 1 wall, 2 off track, 3 backwards, 4 stall,
+    5 finished, 6 damage, 7 fuel, 8 TORCS, 9 failure), ``torcs_failure``; and
+    ``curvature_ahead`` (20,) the signed track curvature (1/m, + left) every 10 m ahead of
+    the car (what the scripted driver reads besides the sensors).
+
+    ## Arguments
+    ``gymnasium.make("mixgail/Torcs-v0", **config)`` with any field of :class:`TorcsConfig`:
+    ``track`` ("g-track-1"; an unknown name lists the installed ones), ``car``
+    ("car1-trb1"), ``skill_level`` ("pro"), start pose and noise, ``damage_factor``,
+    ``max_damage``, ``fuel``, ``fuel_factor``, ``max_laps``, ``offtrack_margin``,
+    ``end_on_wall``, ``stall_speed``, ``stall_steps``, ``backward_steps``,
+    ``backward_distance``. Env arguments: ``max_episode_steps`` (an internal time limit),
+    ``cpu`` (pin TORCS to this CPU), ``launch_timeout`` (10 s), ``step_timeout`` (30 s),
+    ``controller_timeout`` (the robot quits after this long without a command, 3600 s).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": [], "render_fps": 50}
+
+    def __init__(self, render_mode: str | None = None, max_episode_steps: int | None = None,
+                 cpu: int | None = None, launch_timeout: float = 10.0,
+                 step_timeout: float = 30.0, controller_timeout: float = 3600.0,
+                 track_dump: str | None = None, **config: Any):
+        if render_mode is not None:
+            raise MixgailError("Torcs-v0 runs TORCS without graphics: render_mode must be None")
+        if max_episode_steps is not None and (not isinstance(max_episode_steps, int)
+                                              or max_episode_steps < 1):
+            raise MixgailError(f"max_episode_steps must be an int >= 1 or None, got "
+                               f"{max_episode_steps!r}")
+        self.config, category = make_config(config)
+        self.render_mode = None
+        self.max_episode_steps = max_episode_steps
+        self.observation_space = observation_space()
+        self.action_space = action_space()
+        self.worker = TorcsWorker(find_torcs(), self.config, category, cpu=cpu,
+                                  launch_timeout=launch_timeout, step_timeout=step_timeout,
+                                  controller_timeout=controller_timeout, track_dump=track_dump)
+        self._steps = 0
+        self._started = False
+
+    @property
+    def hello(self) -> P.Hello | None:
+        """What the robot reported about the track (None before the first reset)."""
+        return self.worker.hello
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        r = self.worker.reset(self.np_random)
+        self._steps = 0
+        self._started = True
+        return r.obs.copy(), self.worker.info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("Torcs-v0: call reset() before step()")
+        steer, throttle, brake = check_action(action)
+        r = self.worker.step(steer, throttle, brake)
+        self._steps += 1
+        terminated = r.end in TERMINAL_ENDS
+        truncated = r.end in TRUNCATING_ENDS or (
+            not terminated and self.max_episode_steps is not None
+            and self._steps >= self.max_episode_steps)
+        if r.failed:
+            self._started = False  # the process is gone: only reset() goes on
+        return r.obs.copy(), self.worker.reward, terminated, truncated, self.worker.info()
+
+    def close(self) -> None:
+        self.worker.close()
+        super().close()
+
+    @property
+    def config_dict(self) -> dict[str, Any]:
+        """The env's parameters as a plain dict."""
+        return self.config.as_dict()

@@ -1,0 +1,401 @@
+"""mixgail/Torcs-v0: the real TORCS through the bridge robot.
+
+Tests that need TORCS skip (with the reason) where it is not installed or the robot is not
+built (`mixgail torcs install`); the rest (config validation, messages, protocol) always run.
+Each TORCS launch costs tens of milliseconds, so the file stays well under 30 s; the check of
+the range finders on every installed track is behind ``-m slow``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import mixgail  # noqa: F401  (registers the envs)
+from mixgail.envs.torcs import protocol as P
+from mixgail.envs.torcs.config import TorcsConfig
+from mixgail.errors import MixgailError
+
+ID = "mixgail/Torcs-v0"
+
+
+def _torcs_reason() -> str | None:
+    from mixgail.envs.torcs.install import find_torcs
+
+    try:
+        find_torcs()
+    except MixgailError as exc:
+        return str(exc)
+    return None
+
+
+_REASON = _torcs_reason()
+needs_torcs = pytest.mark.skipif(_REASON is not None, reason=f"TORCS unavailable: {_REASON}")
+
+
+def _env(**kw):
+    from mixgail.envs.torcs.env import TorcsEnv
+
+    return TorcsEnv(**kw)
+
+
+def _drive(env, actions, seed):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, te, tr, info = env.step(a)
+        out.append(obs)
+        if te or tr:
+            break
+    return np.array(out)
+
+
+# ------------------------------------------------------------------ always run
+def test_config_rejects_bad_values():
+    with pytest.raises(MixgailError, match="skill_level"):
+        TorcsConfig(skill_level="expert")
+    with pytest.raises(MixgailError, match="start_lateral_noise"):
+        TorcsConfig(start_lateral_noise=-1.0)
+    with pytest.raises(MixgailError, match="max_laps"):
+        TorcsConfig(max_laps=0)
+    with pytest.raises(MixgailError, match="fuel"):
+        TorcsConfig(fuel=float("nan"))
+
+
+def test_missing_torcs_names_the_apt_packages(monkeypatch):
+    from mixgail.envs.torcs import install
+
+    monkeypatch.setattr(install, "find_system_torcs", lambda: (None, None))
+    with pytest.raises(MixgailError) as exc:
+        install.find_torcs()
+    msg = str(exc.value)
+    assert "apt-get install -y torcs torcs-data" in msg and "\n" not in msg
+
+
+def test_unknown_track_and_car_list_installed():
+    cfg = TorcsConfig(track="no-such-track")
+    with pytest.raises(MixgailError, match="installed tracks: a-track, b-track"):
+        cfg.check_installed({"b-track": "road", "a-track": "oval"}, ["car1"])
+    with pytest.raises(MixgailError, match="installed cars: car1"):
+        TorcsConfig(track="a-track", car="nope").check_installed({"a-track": "oval"}, ["car1"])
+
+
+def test_hello_parsing_and_version_guard():
+    text = ("mixgail-bridge 1\ntrack t\nlength 100.5\nwidth 12\nnseg 3\nobs 29\n"
+            "raw x y reward\nend\n").encode()
+    h = P.parse_hello(text)
+    assert h.track == "t" and h.length == 100.5 and h.raw_names == ("x", "y", "reward")
+    assert h.reply_size == P.RAW_OFFSET + 3 * 8
+    with pytest.raises(ValueError, match="protocol 2"):
+        P.parse_hello(text.replace(b"bridge 1", b"bridge 2"))
+
+
+def test_command_layout():
+    m = P.pack_reset(12.5, -1.0, 0.1, 3.0)
+    assert len(m) == 64 and P.COMMAND.unpack(m)[0] == P.OP_RESET
+    assert P.COMMAND.unpack(m)[5:9] == (12.5, -1.0, 0.1, 3.0)
+
+
+def test_doctor_reports_fixes(monkeypatch):
+    from mixgail.envs.torcs import install
+
+    monkeypatch.setattr(install, "find_system_torcs", lambda: (None, None))
+    checks = {c.name: c for c in install.doctor(launch=False)}
+    assert not checks["torcs"].ok and checks["torcs"].fix == "apt-get install -y torcs"
+    assert checks["torcs-data"].fix == "apt-get install -y torcs-data"
+
+
+# ------------------------------------------------------------------ with TORCS
+@needs_torcs
+def test_check_env_and_spaces():
+    env = gym.make(ID)
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+        obs, info = env.reset(seed=0)
+        assert obs.shape == (29,) and obs.dtype == np.float32
+        assert env.observation_space.contains(obs)
+        assert env.spec.max_episode_steps == 5000
+    finally:
+        env.close()
+
+
+@needs_torcs
+def test_unknown_track_message_lists_installed():
+    with pytest.raises(MixgailError, match="installed tracks: .*g-track-1"):
+        gym.make(ID, track="no-such-track")
+
+
+@needs_torcs
+def test_same_seed_same_trajectory():
+    rng = np.random.default_rng(0)
+    actions = np.column_stack([rng.uniform(-0.2, 0.2, 150), np.full(150, 0.6), np.zeros(150)])
+    env = _env()
+    try:
+        a = _drive(env, actions, seed=3)
+        b = _drive(env, actions, seed=3)
+        c = _drive(env, actions, seed=4)
+    finally:
+        env.close()
+    assert a.shape == b.shape and np.array_equal(a, b)
+    assert not np.array_equal(a[0], c[0])  # another seed, another start
+
+
+@needs_torcs
+def test_observation_scaling_and_reward():
+    env = _env(start_lateral=1.5, start_lateral_noise=0.0, start_heading_noise=0.0)
+    try:
+        obs, info = env.reset(seed=0)
+        assert info["to_middle"] == pytest.approx(1.5, abs=0.05)
+        for _ in range(250):  # the SCR "simple driver": steer along the track, to the middle
+            steer = (obs[0] * math.pi - 0.5 * obs[20]) / 0.366
+            obs, r, te, tr, info = env.step([steer, 0.8, 0.0])
+        assert not (te or tr)
+        half = 0.5 * info["track_width"]
+        assert obs[20] == pytest.approx(info["to_middle"] / half, abs=1e-5)
+        assert obs[21] == pytest.approx(info["speed_x"] * 3.6 / 300.0, rel=1e-5)
+        assert obs[0] == pytest.approx(info["angle"] / math.pi, abs=1e-6)
+        assert obs[28] == pytest.approx(info["rpm"] / 10000.0, rel=1e-5)
+        v = info["speed_x"] * 3.6
+        a, tp = info["angle"], info["track_pos"]
+        assert r == pytest.approx(v * math.cos(a) - abs(v * math.sin(a)) - v * abs(tp), rel=1e-6)
+        assert info["speed_kmh"] > 50 and info["gear"] >= 2  # the gearbox shifted up
+        assert info["distance_raced"] > 20
+    finally:
+        env.close()
+
+
+@needs_torcs
+def test_start_position_parameter():
+    env = _env(start_distance=700.0, start_lateral=-2.0, start_lateral_noise=0.0,
+               start_heading_noise=0.0)
+    try:
+        _, info = env.reset(seed=0)
+    finally:
+        env.close()
+    assert info["dist_from_start"] == pytest.approx(700.0, abs=0.5)
+    assert info["to_middle"] == pytest.approx(-2.0, abs=0.05)
+    assert info["distance_raced"] == 0.0
+
+
+@needs_torcs
+def test_leaving_the_track_terminates():
+    env = _env()
+    try:
+        env.reset(seed=0)
+        for _ in range(2000):
+            obs, r, te, tr, info = env.step([1.0, 1.0, 0.0])  # full left, full throttle
+            if te or tr:
+                break
+    finally:
+        env.close()
+    assert te and not tr
+    assert info["end"] in (P.END_WALL, P.END_OFFTRACK) and info["collision"]
+    assert info["end"] != P.END_OFFTRACK or abs(info["to_middle"]) > 0.5 * info["track_width"]
+
+
+@needs_torcs
+def test_bad_actions_raise():
+    env = _env()
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match="NaN"):
+            env.step([float("nan"), 0.0, 0.0])
+        with pytest.raises(ValueError, match="shape"):
+            env.step([0.0, 1.0])
+    finally:
+        env.close()
+
+
+@needs_torcs
+def test_killed_torcs_truncates_then_relaunches():
+    env = _env()
+    try:
+        env.reset(seed=0)
+        env.step([0.0, 0.5, 0.0])
+        old = env.worker.process.proc.pid
+        os.kill(old, signal.SIGKILL)
+        obs, r, te, tr, info = env.step([0.0, 0.5, 0.0])
+        assert tr and not te and info["torcs_failure"] and info["end"] == P.END_FAILURE
+        obs, info = env.reset(seed=1)
+        assert env.worker.process.proc.pid != old and env.worker.failures == 1
+        obs, r, te, tr, info = env.step([0.0, 0.5, 0.0])
+        assert not (te or tr) and not info["torcs_failure"]
+    finally:
+        env.close()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(old, os.WNOHANG)  # reaped: no zombie
+
+
+@needs_torcs
+def test_vector_equals_single_and_autoresets():
+    rng = np.random.default_rng(1)
+    n = 120
+    actions = np.stack([np.column_stack([rng.uniform(-0.3, 0.3, n), np.full(n, 0.7),
+                                         np.zeros(n)]) for _ in range(2)], axis=1)
+    venv = gym.make_vec(ID, num_envs=2, vectorization_mode="vector_entry_point",
+                        max_episode_steps=50)
+    try:
+        obs, _ = venv.reset(seed=10)
+        rows = [obs]
+        ended_at = None
+        for t in range(n):
+            obs, r, te, tr, info = venv.step(actions[t])
+            if (te | tr).any():
+                ended_at = t
+                assert info["_final_obs"].all() and tr.all()  # the time limit (50 steps)
+                final = info["final_obs"]
+                assert not np.array_equal(final, obs)  # obs already starts the next episode
+                assert (info["distance_raced"] == 0).all()
+                break
+            rows.append(obs)
+    finally:
+        venv.close()
+    assert ended_at == 49
+    single = _env(max_episode_steps=50)
+    try:
+        for i in range(2):
+            traj = _drive(single, actions[:, i], seed=10 + i)
+            assert np.array_equal(traj[:50], np.array(rows)[:, i])
+            assert np.array_equal(traj[50], final[i])
+    finally:
+        single.close()
+
+
+@needs_torcs
+def test_vector_relaunches_a_killed_worker():
+    from mixgail.envs.torcs.vector import TorcsVectorEnv
+
+    venv = TorcsVectorEnv(num_envs=2)
+    try:
+        venv.reset(seed=0)
+        a = np.tile([0.0, 0.5, 0.0], (2, 1))
+        venv.step(a)
+        old = venv.workers[1].process.proc.pid
+        os.kill(old, signal.SIGKILL)
+        obs, r, te, tr, info = venv.step(a)
+        assert tr[1] and not te[1] and not tr[0]
+        assert info["final_info"]["torcs_failure"][1]
+        assert venv.workers[1].process.proc.pid != old and venv.failures == 1
+        for _ in range(5):  # training goes on
+            obs, r, te, tr, info = venv.step(a)
+        assert not (te | tr).any()
+    finally:
+        venv.close()
+    assert not any(w.process.alive for w in venv.workers)
+
+
+@needs_torcs
+def test_no_torcs_survives_kill_9_of_python():
+    code = textwrap.dedent("""
+        import sys, mixgail
+        from mixgail.envs.torcs.vector import TorcsVectorEnv
+        env = TorcsVectorEnv(num_envs=2)
+        env.reset(seed=0)
+        print(" ".join(str(w.process.proc.pid) for w in env.workers), flush=True)
+        sys.stdin.read()
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        pids = [int(p) for p in proc.stdout.readline().split()]
+        assert len(pids) == 2
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 1.0
+        alive = pids
+        while alive and time.monotonic() < deadline:
+            alive = [p for p in alive if _running(p)]
+            time.sleep(0.02)
+        assert not alive, f"torcs-bin {alive} survived its controller"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@needs_torcs
+def test_range_finders_match_brute_force_reference():
+    # wheel-2 crosses itself (a bridge over its own road).
+    for track, crosses in (("g-track-1", False), ("wheel-2", True), ("alpine-1", False)):
+        err, geo = _range_errors(track, episodes=12, steps=15)
+        assert geo.crosses_itself() == crosses
+        assert err.mean() < 0.01, f"{track}: mean range finder error {err.mean():.4f} m"
+
+
+def _range_errors(track: str, episodes: int, steps: int):
+    from mixgail.envs.torcs.geometry import load_track_dump, reference_ranges
+
+    with tempfile.TemporaryDirectory() as tmp:
+        dump = os.path.join(tmp, "track.txt")
+        env = _env(track=track, track_dump=dump, start_distance_noise=1e6,
+                   start_lateral_noise=3.0, start_heading_noise=0.4)
+        rng = np.random.default_rng(0)
+        poses, ranges = [], []
+        try:
+            for ep in range(episodes):
+                obs, info = env.reset(seed=ep)
+                for _ in range(steps):
+                    poses.append((info["x"], info["y"], info["yaw"], info["seg_id"]))
+                    ranges.append(obs[1:20].astype(np.float64) * 200.0)
+                    obs, _, te, tr, info = env.step([rng.uniform(-0.3, 0.3), 0.7, 0.0])
+                    if te or tr:
+                        break
+            geo = load_track_dump(dump)
+        finally:
+            env.close()
+    x = np.array(poses)
+    ref = reference_ranges(geo, x[:, 0], x[:, 1], x[:, 2], x[:, 3])
+    return np.abs(ref - np.array(ranges)), geo
+
+
+@needs_torcs
+@pytest.mark.slow
+def test_range_finders_on_every_installed_track():
+    from mixgail.envs.torcs.install import installed_tracks
+
+    for track in installed_tracks():
+        err, _ = _range_errors(track, episodes=40, steps=25)
+        assert err.mean() < 0.01, f"{track}: mean range finder error {err.mean():.4f} m"
+
+
+@needs_torcs
+def test_scripted_driver_laps_from_the_sensors():
+    from mixgail.envs.scripted import make_scripted_driver
+
+    env = gym.make(ID, max_laps=1)
+    try:
+        driver = make_scripted_driver(env)
+        obs, info = env.reset(seed=0)
+        for _ in range(5000):
+            obs, r, te, tr, info = env.step(driver(obs))
+            if te or tr:
+                break
+    finally:
+        env.close()
+    assert te and info["end"] == P.END_FINISHED and info["collisions"] == 0
+    assert info["lap"] == 1
+
+
+@needs_torcs
+def test_cli_doctor_passes():
+    from mixgail.cli import main
+
+    assert main(["torcs", "doctor", "--no-launch"]) == 0
