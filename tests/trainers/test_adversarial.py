@@ -103,3 +103,29 @@ def test_resume_equals_uninterrupted_on_a_native_batched_env(tmp_path) -> None:
     resumed.train()
     strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]  # noqa: E731
     assert strip(_rows(part / "progress.csv")) == strip(_rows(full / "progress.csv"))
+
+
+def test_the_loop_learns_with_the_true_reward_as_its_only_term(tmp_path) -> None:
+    """The check users of GAIL libraries are told to make first: replace D's reward by the
+    env's true reward; the same rollout / GAE / TRPO / critic machinery must then learn."""
+    from mixgail.data.collect import collect
+
+    expert = collect("mixgail/RCCar-v0", "scripted", 600, "expert", seed=0, num_envs=2)
+    config = _config("gail", env="mixgail/RCCar-v0", reward_form="env", steps=32 * 16 * 64, num_envs=16,
+                     rollout_steps=64, eval_every=32 * 16 * 64, eval_episodes=4, critic_epochs=5)
+    trainer = AdversarialTrainer(config, expert, None)
+    before = trainer._evaluate()["scaled_performance"]
+    after = trainer.train()["scaled_performance"]
+    assert before < 0.5 and after > 0.9, (before, after)
+
+
+def test_python_api_reads_like_the_paper(pendulum_expert, pendulum_negative) -> None:
+    import mixgail
+
+    run = mixgail.MixGAIL("Pendulum-v1", pendulum_expert, pendulum_negative, num_envs=2, rollout_steps=32,
+                          eval_every=64, eval_episodes=1, eta_schedule="exponential", eta_decay=0.5)
+    result = run.train(128)
+    assert run.trainer.env_steps == 128 and run.trainer.eta == 0.25 and "scaled_performance" in result
+    assert run.policy.act(pendulum_expert.obs[:3], deterministic=True).shape == (3, 1)
+    gail = mixgail.GAIL("Pendulum-v1", pendulum_expert, num_envs=2, rollout_steps=32, eval_every=64, eval_episodes=1)
+    assert gail.config.algo == "gail" and gail.trainer.cor is None

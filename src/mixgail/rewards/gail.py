@@ -12,10 +12,12 @@ import torch.nn.functional as F
 
 from mixgail.errors import MixgailError
 
-REWARD_FORMS = ("-logD", "log(1-D)", "logit")
+REWARD_FORMS = ("-logD", "log(1-D)", "logit", "env")
 """Reward forms: ``-logD`` (paper eq. 10, default; always positive, so with crash
 terminations it pays a survival bonus, see docs), ``log(1-D)`` (always negative: pays for
-ending episodes early), ``logit`` (-l = log(1-D) - log D, unbiased in sign)."""
+ending episodes early), ``logit`` (-l = log(1-D) - log D, unbiased in sign), and ``env``:
+the env's true reward in place of D's, a check of the RL machinery that users of GAIL
+libraries are told to make first (never an imitation method: it reads the true reward)."""
 
 
 def gail_reward(logits: torch.Tensor, form: str = "-logD") -> torch.Tensor:
@@ -26,6 +28,8 @@ def gail_reward(logits: torch.Tensor, form: str = "-logD") -> torch.Tensor:
         return -F.softplus(logits)
     if form == "logit":
         return -logits
+    if form == "env":
+        raise MixgailError("the 'env' reward form is the true reward; the trainer substitutes it, not D")
     raise MixgailError(f"unknown GAIL reward form {form!r}; known forms: {', '.join(REWARD_FORMS)}")
 
 

@@ -51,7 +51,7 @@ from mixgail.rewards.gail import (
     gradient_affecting_loss,
 )
 from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
-from mixgail.trainers.common import head_advantages, policy_inputs
+from mixgail.trainers.common import combine_advantages, head_advantages, policy_inputs
 from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.scaling import PerformanceScale
 
@@ -232,7 +232,7 @@ class AdversarialTrainer:
         advantages, returns, _ = head_advantages(
             self.critic, batch, inputs, batch.rewards, cfg.gamma, cfg.lam
         )
-        combined = advantages["gail"] + (self.eta * advantages["cor"] if "cor" in advantages else 0.0)
+        combined = combine_advantages(advantages, self.term_weights)
         stats.update(
             trpo_step(self.policy.actor, inputs.obs_norm, inputs.actions, _t(combined.reshape(-1)),
                       inputs.old_log_probs, self.trpo)
@@ -250,6 +250,11 @@ class AdversarialTrainer:
             self._reset_env_at_checkpoint()
         stats.update(clock.stats())
         return stats
+
+    @property
+    def term_weights(self) -> dict[str, float]:
+        """The weight of each reward term in the advantage: gail 1, cor eta (eq. 10)."""
+        return {"gail": 1.0, "cor": self.eta} if "cor" in self.config.reward_terms else {"gail": 1.0}
 
     @property
     def will_checkpoint(self) -> bool:
@@ -297,8 +302,11 @@ class AdversarialTrainer:
 
     def add_rewards(self, batch: RolloutBatch, obs: torch.Tensor, actions: torch.Tensor) -> dict[str, float]:
         """The reward terms, an explicit step before the advantages (eq. 10)."""
-        with torch.no_grad():
-            r_gail = gail_reward(self.disc(obs, actions), self.config.reward_form).numpy()
+        if self.config.reward_form == "env":  # the sanity check: the true reward drives the loop
+            r_gail = batch.rewards["env"].reshape(-1).astype(np.float32)
+        else:
+            with torch.no_grad():
+                r_gail = gail_reward(self.disc(obs, actions), self.config.reward_form).numpy()
         batch.add_reward("gail", r_gail)
         stats = {"reward/gail_mean": float(r_gail.mean()), "reward/cor_mean": math.nan, "eta": self.eta}
         if self.cor is not None:

@@ -69,3 +69,19 @@ def head_advantages(
             gamma, lam,
         )
     return advantages, returns, values
+
+
+def combine_advantages(advantages: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
+    """sum_k weights[k] * advantages[k], e.g. A = A_D + eta * A_C (Algorithm 1 line 4).
+
+    Each term's advantage comes from its own critic and GAE, so changing eta re-weights the
+    terms without refitting anything. Shapes (T, B) in, (T, B) out. Normalisation happens
+    after combining (in the policy step).
+    """
+    missing = set(weights) - set(advantages)
+    if missing:
+        raise KeyError(f"no advantages for reward terms {sorted(missing)}")
+    total = np.zeros_like(next(iter(advantages.values())), dtype=np.float32)
+    for name, weight in weights.items():
+        total += np.float32(weight) * advantages[name]
+    return total

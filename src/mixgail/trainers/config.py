@@ -47,7 +47,8 @@ class AdversarialConfig:
     cor_method: str = "exact"
     """How CoR is computed (exact)."""
     reward_form: str = "-logD"
-    """Policy reward from D: -logD (paper) | log(1-D) | logit."""
+    """Policy reward from D: -logD (paper) | log(1-D) | logit | env (the true reward instead
+    of D's: a sanity check of the RL machinery, not imitation)."""
     bc_epochs: int = 0
     """Behaviour-cloning pretraining epochs on the expert data before the adversarial loop."""
     num_envs: int = 16
