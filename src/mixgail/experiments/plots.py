@@ -34,7 +34,9 @@ def plot_curves(
     ax.set_xlabel("environment steps")
     ax.set_ylabel("scaled performance")
     if title:
-        ax.set_title(title)
+        import textwrap
+
+        ax.set_title("\n".join(textwrap.wrap(title, 70)), fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()

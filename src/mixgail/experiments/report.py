@@ -41,6 +41,8 @@ class Run:
     algo: str
     seed: int
     budget: float
+    scale_mode: str
+    """How scaled performance was computed ("ratio" or "random-normalised")."""
     steps: np.ndarray
     """(K,) env steps of the evaluations."""
     scaled: np.ndarray
@@ -82,6 +84,7 @@ def read_run(path: Path) -> Run:
         algo=str(config.get("algo", "")),
         seed=int(config.get("seed", 0)),
         budget=float(config.get("steps", steps[-1])),
+        scale_mode=str((config.get("performance_scale") or {}).get("mode", "ratio")),
         steps=np.asarray(steps),
         scaled=np.asarray(scaled),
     )
@@ -185,10 +188,15 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
         + " | ".join(", ".join(_fmt_steps(t, m.budget) for t in m.seed_hitting_times) for m in s)
         + " |"
     )
+    modes = {r.scale_mode for runs in report.runs.values() for r in runs}
+    scaling = (
+        "evaluation return / the expert data's mean return" if modes == {"ratio"}
+        else "(R - R_random) / (R_expert - R_random), R_random a uniformly random policy's return"
+        if modes == {"random-normalised"} else f"mixed definitions across runs ({', '.join(sorted(modes))})"
+    )
     out = [
         f"Hitting time (H.T.): first env step at which scaled performance reaches {threshold:g}; "
-        "\"> N\" means never within the budget N. Scaled performance = evaluation return / "
-        "the expert data's mean return.",
+        f"\"> N\" means never within the budget N. Scaled performance = {scaling}.",
         "",
         *lines,
     ]
