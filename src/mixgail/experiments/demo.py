@@ -20,7 +20,7 @@ ENV = "mixgail/RCCar-v0"
 
 SETTINGS = {
     # seeds, env steps per run
-    "default": {"seeds": 4, "steps": 200_000},
+    "default": {"seeds": 4, "steps": 100_000},
     "quick": {"seeds": 2, "steps": 40_960},
 }
 """Sized to finish in <= 15 minutes (default) and <= 3 minutes (--quick) on 2 cores."""

@@ -3,6 +3,7 @@
 The paper builds CoR on CONGAN's constraint critic, whose triplet probability uses the
 Student-t kernel of t-STE. ALGORITHM.md reconstructs it; this module implements that
 reconstruction as the default and keeps the alternatives behind one argument (``form``).
+docs/cor.md has the derivations and the measurements quoted below.
 
 On states standardised with the mean and std of s_E union s_N (fixed once, stored with the
 run), with sharpness ``alpha = a > 0``::
@@ -25,29 +26,75 @@ Forms:
 All forms are evaluated as a sigmoid of a difference of log-kernels, so states far from all
 data give a finite value (never 0/0).
 
-Computation (``method="exact"``): brute force over every demonstration state, batched in
-(query chunk x demo chunk) tiles so memory stays bounded (``max_tile_elements``). Squared
-distances come from one GEMM per tile (||x||^2 + ||y||^2 - 2 x.y). For ``alpha = 1`` the
-kernel is 1 / (1 + d^2): it cannot underflow for any finite d, so the means are summed in
-linear space (one reciprocal per pair). For other alphas the log-kernels are reduced with a
-streaming log-sum-exp. ``method="knn"`` / ``"auto"`` (sub-linear, issue 7) plug in here.
+Methods:
+
+``"exact"``
+    Every demonstration state contributes; the only error is floating point. For
+    ``alpha = 1`` (the default) and float32 the kernel sums run in one fused numba kernel per
+    state dimension (:func:`fused_kernel_sums`): ``1 + ||x - y||^2 = (1 + ||x||^2) + ||y||^2
+    - 2 x.y`` is folded into one dot product per pair, four queries share each demo-state
+    load, and ``1 / (1 + d^2)`` is summed in registers (it cannot underflow for any finite
+    d), in float32 blocks of 4,096 pairs added into float64. Nothing of size
+    (queries x demo states) is ever written to memory. Other alphas, and ``dtype=float64``,
+    use (query chunk x demo chunk) tiles: one GEMM gives ``1 + d^2 / a`` directly (augmented
+    operands), then a streaming log-sum-exp; memory stays under ``max_tile_elements``.
+    The cost is fixed by the FMA rate: ``D + 1`` multiply-adds per pair, so on a 2-core
+    AVX-512 machine (16 float32 FMA lanes per core per cycle at ~2.6 GHz) 50k demo states in
+    29 dimensions cap near 55k queries/s; docs/cor.md has the measured figures.
+``"knn"`` (kernel-ratio only)
+    Sub-linear in the set size: :mod:`mixgail.rewards.cor_knn` (faiss k-means clusters; exact
+    kernel terms over the states of the clusters nearest each query, which hold its nearest
+    neighbours, plus a second-order far-field term for every other cluster). Measured max
+    |error| against exact <= 0.01 (docs/cor.md). The index is built once, in the
+    constructor, and saved in :meth:`ConstraintReward.state_dict`.
+``"auto"``
+    ``"knn"`` when ``|s_E| + |s_N| > AUTO_KNN_MIN_STATES`` and the form is kernel-ratio,
+    otherwise ``"exact"`` (:func:`resolve_method`).
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import importlib.util
 import math
+import os
+import sys
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
+import numba as nb
 import numpy as np
 import torch
 
 from mixgail.errors import MixgailError
 
+if TYPE_CHECKING:
+    from mixgail.rewards.cor_knn import ClusterIndex
+
 FORMS = ("kernel-ratio", "pairwise", "nearest")
-METHODS = ("exact",)
+METHODS = ("exact", "knn", "auto")
+
+AUTO_KNN_MIN_STATES = 100_000
+"""``method="auto"`` uses knn above this many demonstration states (expert + negative).
+
+Below it exact is affordable (>= ~10k queries/s on 2 cores, no approximation, no build
+time); above it exact cost grows linearly while knn stays flat (bench/cor_scale.py).
+"""
 
 ArrayLike = np.ndarray | torch.Tensor
+
+_QUERY_GROUP = 3
+"""Queries per fused-kernel iteration: each demo-state load feeds three dot products
+(measured on the 2-core EPYC: 3 beats 2 by ~15% and 4 by ~30%; more spills registers)."""
+_DEMO_BLOCK = 4096
+"""Pairs summed in float32 before they are added into the float64 total."""
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""LLVM fast-math flags for the numba kernels: reassociation (vectorised sums) but not
+nnan/ninf, since the kernels compare against inf on purpose."""
+FASTMATH_SOURCE = "{" + ", ".join(repr(flag) for flag in sorted(FASTMATH)) + "}"
+""":data:`FASTMATH` as source text for generated kernels (sorted: the text must not vary)."""
 
 
 def _as_tensor(x: ArrayLike, name: str, dtype: torch.dtype) -> torch.Tensor:
@@ -65,18 +112,195 @@ def log_student_t_kernel(sq_dist: torch.Tensor, alpha: float) -> torch.Tensor:
     return torch.log1p(sq_dist / alpha).mul_(-(alpha + 1.0) / 2.0)
 
 
-class _DemoSet:
-    """One standardised demonstration set laid out for tiled distance computation.
+def resolve_method(method: str, form: str, num_states: int) -> str:
+    """The method actually used: ``"exact"`` or ``"knn"`` (``"auto"`` decided by set size).
 
-    Holds ``points (M, D)`` and their squared norms ``sq_norms (M,)``.
+    Args:
+        method: exact | knn | auto.
+        form: the CoR form (knn computes kernel-ratio only).
+        num_states: ``|s_E| + |s_N|``.
+    """
+    if method not in METHODS:
+        raise MixgailError(f"unknown CoR method {method!r}; known methods: {', '.join(METHODS)}")
+    if method == "auto":
+        return "knn" if form == "kernel-ratio" and num_states > AUTO_KNN_MIN_STATES else "exact"
+    if method == "knn" and form != "kernel-ratio":
+        raise MixgailError(f"method 'knn' computes the kernel-ratio form only, not {form!r}; use method 'exact'")
+    return method
+
+
+# --------------------------------------------------------------------------- fused exact kernel
+def unrolled_dot_source(dim: int, x: str, y: str, col: str) -> str:
+    """Source text ``x_0 * y[0, col] + ... + x_{D-1} * y[D-1, col]`` for generated kernels.
+
+    The dot product over the state dimension is written out term by term so that LLVM keeps
+    the query coordinates in registers and vectorises over demo states (``col``); a loop over
+    the dimension inside the demo-state loop measured 2x slower (accumulators go to memory).
+    """
+    return " + ".join(f"{x}_{d} * {y}[{d}, {col}]" for d in range(dim))
+
+
+def compile_kernel(name: str, source: str, entry: str) -> Callable[..., Any]:
+    """Compile generated numba source (``import math, numba as nb, numpy as np`` in scope).
+
+    The source is written to a content-addressed file under the kernel cache directory
+    (``$MIXGAIL_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/mixgail/kernels`` or
+    ``~/.cache/mixgail/kernels``) and imported, so that numba's on-disk cache (``cache=True``
+    in the source) skips the few seconds of compilation in later processes; a changed source
+    gets a new file name, so a stale cache is never used. Where the directory cannot be
+    written the source is compiled in memory instead.
+    """
+    text = "import math\n\nimport numba as nb\nimport numpy as np\n\n" + source
+    digest = hashlib.sha1(text.encode()).hexdigest()[:16]
+    module_name = f"mixgail_kernel_{name}_{digest}"
+    try:
+        root = os.environ.get("MIXGAIL_KERNEL_CACHE") or os.path.join(
+            os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "mixgail", "kernels"
+        )
+        os.makedirs(root, exist_ok=True)
+        path = os.path.join(root, module_name + ".py")
+        if not os.path.exists(path):
+            tmp = f"{path}.{os.getpid()}.tmp"
+            with open(tmp, "w") as fh:
+                fh.write(text)
+            os.replace(tmp, path)  # atomic: concurrent processes never see half a file
+        spec = importlib.util.spec_from_file_location(module_name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        # numba's cache re-imports the module by name when it loads a compiled kernel.
+        sys.modules[module_name] = module
+        spec.loader.exec_module(module)
+        return getattr(module, entry)
+    except OSError:
+        namespace: dict[str, Any] = {}
+        exec(compile(text.replace("cache=True", "cache=False"), f"<{module_name}>", "exec"), namespace)
+        return namespace[entry]
+
+
+@functools.lru_cache(maxsize=None)
+def _fused_alpha1_kernel(dim: int) -> Callable[..., None]:
+    """The fused exact kernel of :func:`fused_kernel_sums` for one state dimension."""
+    g = _QUERY_GROUP
+    lines = [
+        f"@nb.njit(fastmath={FASTMATH_SOURCE}, parallel=True, nogil=True, cache=True)",
+        "def fused_sum(xs, cq, yt, ysq, out):",
+        "    num_q = xs.shape[0]",
+        "    num_y = yt.shape[1]",
+        f"    for grp in nb.prange((num_q + {g - 1}) // {g}):",
+    ]
+    for k in range(g):  # a short last group repeats its last query; only real rows are written
+        lines.append(f"        q{k} = min({g} * grp + {k}, num_q - 1)")
+        lines += [f"        x{k}_{d} = xs[q{k}, {d}]" for d in range(dim)]
+        lines.append(f"        c{k} = cq[q{k}]")
+        lines.append(f"        t{k} = 0.0")
+    lines += [
+        f"        for j0 in range(0, num_y, {_DEMO_BLOCK}):",
+        f"            j1 = min(j0 + {_DEMO_BLOCK}, num_y)",
+    ]
+    lines += [f"            s{k} = np.float32(0.0)" for k in range(g)]
+    # Unsigned bounds: numba then drops the negative-index wraparound test from every load,
+    # which otherwise stops the loop vectorising well (measured 4x slower).
+    lines += ["            for j in range(np.uint64(j0), np.uint64(j1)):", "                n = ysq[j]"]
+    for k in range(g):
+        lines.append(f"                s{k} += np.float32(1.0) / (c{k} + n + {unrolled_dot_source(dim, f'x{k}', 'yt', 'j')})")
+    lines += [f"            t{k} += s{k}" for k in range(g)]
+    for k in range(g):
+        lines.append(f"        if {g} * grp + {k} < num_q:")
+        lines.append(f"            out[q{k}] += t{k}")
+    return compile_kernel(f"cor_exact_d{dim}", "\n".join(lines) + "\n", "fused_sum")
+
+
+def numba_threads() -> int:
+    """Threads the numba kernels use: torch's setting (the trainer's ``torch_threads``),
+    capped by numba's pool."""
+    return max(1, min(torch.get_num_threads(), nb.config.NUMBA_NUM_THREADS))
+
+
+_RANK_TOL = 1e-12
+"""Principal directions with variance below this fraction of the largest are dropped from the
+fused layout: the states have no extent along them (constant or exactly dependent columns),
+so their share of every distance is the query's own offset, folded in exactly."""
+
+
+@dataclass
+class FusedLayout:
+    """A demo set laid out for :func:`fused_kernel_sums` (k = rank of the centred set <= D).
+
+    ``||x - y||^2 = ||x - c||^2 + ||y - c||^2 - 2 (x - c).(y - c)`` and, with ``basis`` an
+    orthonormal basis of the span of the ``y - c``, ``(x - c).(y - c) = z(x).z(y)`` with
+    ``z(v) = basis' (v - c)``: the dot product runs over k dimensions instead of D, exactly
+    (Racing-v0's 29 columns have rank 27). Centring on the set's mean also keeps the float32
+    cancellation small.
+    """
+
+    center: np.ndarray
+    """(D,) float64 mean of the states."""
+    basis: np.ndarray
+    """(D, k) float64 orthonormal principal directions."""
+    points_t: np.ndarray
+    """(k, M) float32 ``-2 z(y)`` (transposed: the kernel vectorises over demo states)."""
+    sq_norms: np.ndarray
+    """(M,) float32 ``||z(y)||^2``."""
+
+    @classmethod
+    def build(cls, points: np.ndarray) -> FusedLayout:
+        """From ``points (M, D)`` (standardised)."""
+        pts = np.asarray(points, dtype=np.float64)
+        center = pts.mean(axis=0)
+        centred = pts - center
+        eigval, eigvec = np.linalg.eigh(centred.T @ centred)
+        keep = eigval > _RANK_TOL * max(float(eigval[-1]), 1e-300)
+        basis = eigvec[:, keep] if keep.any() else eigvec[:, -1:]
+        z = centred @ basis
+        return cls(center, basis, np.ascontiguousarray(-2.0 * z.T, dtype=np.float32),
+                   np.einsum("ij,ij->i", z, z).astype(np.float32))
+
+
+def fused_kernel_sums(x: np.ndarray, layout: FusedLayout) -> np.ndarray:
+    """``sum_j 1 / (1 + ||x_i - y_j||^2)`` for each query (the alpha = 1 kernel), fused.
+
+    Args:
+        x: ``(Q, D)`` queries (standardised).
+        layout: the demo set (:class:`FusedLayout`).
+
+    Returns:
+        ``(Q,)`` float64 sums.
+    """
+    out = np.zeros(x.shape[0], np.float64)
+    if x.shape[0] == 0:
+        return out
+    xc = np.asarray(x, dtype=np.float64) - layout.center
+    z = np.ascontiguousarray(xc @ layout.basis, dtype=np.float32)
+    cq = (1.0 + np.einsum("ij,ij->i", xc, xc)).astype(np.float32)
+    kernel = _fused_alpha1_kernel(z.shape[1])
+    previous = nb.get_num_threads()
+    nb.set_num_threads(numba_threads())
+    try:
+        kernel(z, cq, layout.points_t, layout.sq_norms, out)
+    finally:
+        nb.set_num_threads(previous)
+    return out
+
+
+class _DemoSet:
+    """One standardised demonstration set laid out for the exact computations.
+
+    Holds ``points (M, D)`` and their squared norms ``sq_norms (M,)`` (torch, for the tiled
+    paths) and, built on first use, the fused kernel's :class:`FusedLayout`.
     """
 
     def __init__(self, points: torch.Tensor) -> None:
         self.points = points.contiguous()
         self.sq_norms = (points * points).sum(dim=1)
+        self._fused: FusedLayout | None = None
 
     def __len__(self) -> int:
         return self.points.shape[0]
+
+    def fused_layout(self) -> FusedLayout:
+        if self._fused is None:
+            self._fused = FusedLayout.build(self.points.numpy())
+        return self._fused
 
     def sq_distances(self, queries: torch.Tensor, q_sq: torch.Tensor, start: int, stop: int) -> torch.Tensor:
         """Squared distances (Q, stop - start) between ``queries (Q, D)`` and points[start:stop]."""
@@ -84,6 +308,21 @@ class _DemoSet:
         # ||q||^2 + ||p||^2 - 2 q.p, one GEMM; clamp the tiny negatives that cancellation makes.
         d2 = torch.addmm(self.sq_norms[start:stop].unsqueeze(0), queries, block.T, beta=1.0, alpha=-2.0)
         return d2.add_(q_sq.unsqueeze(1)).clamp_min_(0.0)
+
+    def log_kernel_base(self, queries: torch.Tensor, alpha: float, start: int, stop: int) -> torch.Tensor:
+        """``1 + d^2 / a`` (Q, stop - start) from one GEMM on augmented operands.
+
+        ``[x, 1 + ||x||^2 / a, 1] . [-2 y / a, 1, ||y||^2 / a]`` gives it without separate
+        passes for the norms; clamped at 1 (cancellation can dip below).
+        """
+        block = self.points[start:stop]
+        q_aug = torch.cat(
+            [queries, (1.0 + (queries * queries).sum(1, keepdim=True) / alpha), torch.ones_like(queries[:, :1])], 1
+        )
+        y_aug = torch.cat(
+            [block * (-2.0 / alpha), torch.ones_like(block[:, :1]), self.sq_norms[start:stop, None] / alpha], 1
+        )
+        return torch.mm(q_aug, y_aug.T).clamp_min_(1.0)
 
 
 class ConstraintReward:
@@ -95,13 +334,19 @@ class ConstraintReward:
         alpha: sharpness a > 0 of the Student-t kernel (larger: sharper switch; a -> inf tends
             to a Gaussian kernel).
         form: ``"kernel-ratio"`` (default), ``"pairwise"`` or ``"nearest"`` (see module doc).
-        method: ``"exact"``.
+        method: ``"exact"`` (default), ``"knn"`` (kernel-ratio only) or ``"auto"`` (knn above
+            :data:`AUTO_KNN_MIN_STATES` demonstration states); :attr:`resolved_method` says
+            which one runs.
         num_pairs: pairs sampled for ``form="pairwise"`` (default max(N_E, N_N)).
-        seed: seed of the pairing for ``form="pairwise"``.
+        seed: seed of the pairing for ``form="pairwise"`` and of the knn clustering.
         dtype: computation dtype (float32 default; float64 for reference checks).
         max_tile_elements: upper bound on the (queries x demo states) tile held in memory.
         state_mean, state_std: ``(D,)`` standardisation to use instead of the union's
             statistics (e.g. to keep one standardisation across data sets).
+        knn_clusters: knn: clusters per set (default :func:`mixgail.rewards.cor_knn.default_clusters`).
+        knn_probe: knn: clusters nearest each query whose states are summed exactly.
+        knn_index: knn: a saved index (``state_dict()["knn_index"]``) to use instead of
+            building one.
 
     ``__call__(states (B, D)) -> (B,)`` CoR values in (0, 1), same array type as the input
     (NumPy in, NumPy out; a tensor in, a tensor out).
@@ -120,6 +365,9 @@ class ConstraintReward:
         max_tile_elements: int = 1 << 22,
         state_mean: ArrayLike | None = None,
         state_std: ArrayLike | None = None,
+        knn_clusters: int | None = None,
+        knn_probe: int = 2,
+        knn_index: dict[str, Any] | None = None,
     ) -> None:
         if not (isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha > 0):
             raise MixgailError(f"alpha must be a finite number > 0, got {alpha!r}")
@@ -138,6 +386,7 @@ class ConstraintReward:
         self.alpha = float(alpha)
         self.form = form
         self.method = method
+        self.resolved_method = resolve_method(method, form, len(expert) + len(negative))
         self.dtype = dtype
         self.max_tile_elements = int(max_tile_elements)
         # Standardise with the statistics of the union, fixed from here on (ALGORITHM.md).
@@ -149,16 +398,23 @@ class ConstraintReward:
             raise MixgailError(f"state_mean and state_std must have shape ({expert.shape[1]},)")
         self.expert = _DemoSet(self._standardise(expert))
         self.negative = _DemoSet(self._standardise(negative))
-        self.state_dim = expert.shape[1]
+        del union, expert, negative  # only the standardised copies are kept (memory at 1M states)
+        self.state_dim = self.expert.points.shape[1]
         self._pairs: tuple[torch.Tensor, torch.Tensor] | None = None
         if form == "pairwise":
-            n = int(num_pairs or max(len(expert), len(negative)))
+            n = int(num_pairs or max(len(self.expert), len(self.negative)))
             gen = torch.Generator().manual_seed(int(seed))
             self._pairs = (
-                torch.randint(len(expert), (n,), generator=gen),
-                torch.randint(len(negative), (n,), generator=gen),
+                torch.randint(len(self.expert), (n,), generator=gen),
+                torch.randint(len(self.negative), (n,), generator=gen),
             )
         self.seed = int(seed)
+        if not (isinstance(knn_probe, (int, np.integer)) and knn_probe >= 1):
+            raise MixgailError(f"knn_probe must be an integer >= 1, got {knn_probe!r}")
+        self.knn_probe = int(knn_probe)
+        self._knn: dict[str, ClusterIndex] | None = None
+        if self.resolved_method == "knn":
+            self._knn = self._build_knn(knn_clusters, knn_index)
 
     # ------------------------------------------------------------------ public API
     def __call__(self, states: ArrayLike) -> ArrayLike:
@@ -174,13 +430,18 @@ class ConstraintReward:
         """``(log mean_e K(s, e), log mean_n K(s, n))``, each (B,), on raw (unstandardised) states."""
         x = self._standardise(_as_tensor(states, "states", torch.float64))
         with torch.no_grad():
-            return self._log_mean_kernel(x, self.expert), self._log_mean_kernel(x, self.negative)
+            return self._log_mean_kernel(x, "expert"), self._log_mean_kernel(x, "negative")
 
     def state_dict(self) -> dict[str, Any]:
-        """Plain tensors and numbers (loadable with ``torch.load(weights_only=True)``)."""
-        return {
-            "expert_states": self.expert.points * self.std.to(self.dtype) + self.mean.to(self.dtype),
-            "negative_states": self.negative.points * self.std.to(self.dtype) + self.mean.to(self.dtype),
+        """Plain tensors and numbers (loadable with ``torch.load(weights_only=True)``).
+
+        The demo states are stored in float64 so that reloading reproduces the standardised
+        points bit for bit; with knn the cluster index rides along (``"knn_index"``), so a
+        reloaded object gives the same values without rebuilding it.
+        """
+        state: dict[str, Any] = {
+            "expert_states": self._destandardise(self.expert.points),
+            "negative_states": self._destandardise(self.negative.points),
             "alpha": self.alpha,
             "form": self.form,
             "method": self.method,
@@ -188,7 +449,11 @@ class ConstraintReward:
             "num_pairs": None if self._pairs is None else len(self._pairs[0]),
             "state_mean": self.mean,
             "state_std": self.std,
+            "knn_probe": self.knn_probe,
         }
+        if self._knn is not None:
+            state["knn_index"] = {name: index.state_dict() for name, index in self._knn.items()}
+        return state
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> ConstraintReward:
@@ -202,16 +467,36 @@ class ConstraintReward:
             seed=state.get("seed", 0),
             state_mean=state.get("state_mean"),
             state_std=state.get("state_std"),
+            knn_probe=state.get("knn_probe", 2),
+            knn_index=state.get("knn_index"),
         )
 
     # ------------------------------------------------------------------ internals
     def _standardise(self, x: torch.Tensor) -> torch.Tensor:
         return ((x - self.mean) / self.std).to(self.dtype)
 
+    def _destandardise(self, points: torch.Tensor) -> torch.Tensor:
+        return points.to(torch.float64) * self.std + self.mean
+
+    def _demo(self, name: str) -> _DemoSet:
+        return self.expert if name == "expert" else self.negative
+
+    def _build_knn(self, clusters: int | None, saved: dict[str, Any] | None) -> dict[str, ClusterIndex]:
+        from mixgail.rewards.cor_knn import ClusterIndex  # lazy: faiss is only needed here
+
+        indexes = {}
+        for offset, name in enumerate(("expert", "negative")):
+            points = self._demo(name).points.to(torch.float32).numpy()
+            if saved is not None:
+                indexes[name] = ClusterIndex.from_state_dict(saved[name], points)
+            else:
+                indexes[name] = ClusterIndex.build(points, num_clusters=clusters, seed=self.seed + offset)
+        return indexes
+
     def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
         if self.form == "kernel-ratio":
-            log_e = self._log_mean_kernel(x, self.expert)
-            log_n = self._log_mean_kernel(x, self.negative)
+            log_e = self._log_mean_kernel(x, "expert")
+            log_n = self._log_mean_kernel(x, "negative")
             return torch.sigmoid(log_e - log_n)
         if self.form == "nearest":
             d2_e = self._min_sq_distance(x, self.expert)
@@ -222,34 +507,41 @@ class ConstraintReward:
     def _query_chunks(self, num_queries: int, block: int) -> range:
         return range(0, num_queries, max(1, self.max_tile_elements // max(block, 1)))
 
-    def _log_mean_kernel(self, x: torch.Tensor, demos: _DemoSet) -> torch.Tensor:
-        """log mean_j K(x_i, y_j) for each query: (Q,)."""
+    def _log_mean_kernel(self, x: torch.Tensor, name: str) -> torch.Tensor:
+        """log mean_j K(x_i, y_j) over the set ``name`` for each query: (Q,) float64."""
+        demos = self._demo(name)
+        if self._knn is not None:
+            log_sum = self._knn[name].log_kernel_sums(x.to(torch.float32).numpy(), self.alpha, self.knn_probe)
+            return torch.from_numpy(log_sum) - math.log(len(demos))
+        if self.alpha == 1.0 and self.dtype == torch.float32:
+            sums = fused_kernel_sums(x.numpy(), demos.fused_layout())
+            return torch.from_numpy(sums).log_() - math.log(len(demos))
+        return self._log_mean_kernel_tiled(x, demos)
+
+    def _log_mean_kernel_tiled(self, x: torch.Tensor, demos: _DemoSet) -> torch.Tensor:
+        """Tiled GEMM + streaming log-sum-exp (any alpha, any dtype)."""
         m = len(demos)
         block = min(m, max(1024, self.max_tile_elements // 1024))
-        q_sq = (x * x).sum(dim=1)
         out = torch.empty(len(x), dtype=torch.float64)
-        linear = self.alpha == 1.0  # K = 1 / (1 + d^2): never underflows, sum it directly
+        power = (self.alpha + 1.0) / 2.0
         step = self._query_chunks(len(x), block).step
         for q0 in range(0, len(x), step):
-            xq, sq = x[q0 : q0 + step], q_sq[q0 : q0 + step]
-            if linear:
-                total = torch.zeros(len(xq), dtype=torch.float64)
-                for j0 in range(0, m, block):
-                    d2 = demos.sq_distances(xq, sq, j0, min(m, j0 + block))
-                    total += d2.add_(1.0).reciprocal_().sum(dim=1, dtype=torch.float64)
-                out[q0 : q0 + step] = total.log() - math.log(m)
-            else:
-                run_max = torch.full((len(xq),), -math.inf, dtype=torch.float64)
-                run_sum = torch.zeros(len(xq), dtype=torch.float64)
-                for j0 in range(0, m, block):
-                    logk = log_student_t_kernel(demos.sq_distances(xq, sq, j0, min(m, j0 + block)), self.alpha)
-                    blk_max = logk.max(dim=1).values.to(torch.float64)
-                    new_max = torch.maximum(run_max, blk_max)
-                    run_sum = run_sum * torch.exp(run_max - new_max) + torch.exp(
-                        logk - new_max.to(logk.dtype).unsqueeze(1)
-                    ).sum(dim=1, dtype=torch.float64)
-                    run_max = new_max
-                out[q0 : q0 + step] = run_max + run_sum.log() - math.log(m)
+            xq = x[q0 : q0 + step]
+            # log sum_j u_j^-p kept as (log reference, sum of (u_j / u_ref)^-p) with u_ref the
+            # smallest u seen so far: every ratio is <= 1 (no overflow) and the largest is 1
+            # (no underflow), whatever the distance.
+            log_ref = torch.full((len(xq),), math.inf, dtype=torch.float64)
+            run_sum = torch.zeros(len(xq), dtype=torch.float64)
+            for j0 in range(0, m, block):
+                u = demos.log_kernel_base(xq, self.alpha, j0, min(m, j0 + block))
+                blk_min = u.min(dim=1).values
+                new_ref = torch.minimum(log_ref, blk_min.to(torch.float64).log())
+                ratios = u.div_(new_ref.exp().to(u.dtype).unsqueeze(1)).pow_(-power)
+                run_sum = run_sum * torch.exp(power * (new_ref - log_ref)).nan_to_num_(0.0) + ratios.sum(
+                    dim=1, dtype=torch.float64
+                )
+                log_ref = new_ref
+            out[q0 : q0 + step] = -power * log_ref + run_sum.log() - math.log(m)
         return out
 
     def _min_sq_distance(self, x: torch.Tensor, demos: _DemoSet) -> torch.Tensor:
@@ -293,7 +585,8 @@ def constraint_reward(
 
     ``states (B, D)``, ``expert_states (N_E, D)``, ``negative_states (N_N, D)`` ->
     ``(B,)`` values in (0, 1). Builds a :class:`ConstraintReward` and calls it once; use the
-    object directly when the demo sets are reused (training).
+    object directly when the demo sets are reused (training): with knn the index is built
+    per call here.
     """
     return ConstraintReward(expert_states, negative_states, alpha=alpha, form=form, method=method, **kwargs)(states)
 
