@@ -81,3 +81,49 @@ def test_ray_backend_gives_the_local_table(tmp_path: Path, data_dir: Path) -> No
     results = run_sweep(_specs(remote, data_dir), backend="ray", workers=2, show_progress=False, log=lambda m: None)
     assert [r.status for r in results] == ["done"] * 4
     assert render_markdown(build_report(remote)) == render_markdown(build_report(local))
+
+
+def test_ctrl_c_stops_cleanly_and_leaves_resumable_state(tmp_path: Path, data_dir: Path) -> None:
+    """SIGINT to the sweep's process group (what Ctrl-C does): the sweep exits within seconds,
+    no worker survives, and each started run keeps a checkpoint that a rerun resumes."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    specs = _specs(tmp_path / "runs", data_dir, steps=10**7, seeds=1)[:2]
+    (tmp_path / "specs.json").write_text(json.dumps([{"run_dir": s.run_dir, "config": s.config} for s in specs]))
+    script = (
+        "import json, sys\n"
+        "from mixgail.experiments.sweep import RunSpec, run_sweep\n"
+        "if __name__ == '__main__':\n"
+        f"    specs = [RunSpec(**d) for d in json.load(open({str(tmp_path / 'specs.json')!r}))]\n"
+        "    run_sweep(specs, workers=2, show_progress=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    checkpoints = [Path(s.run_dir) / "checkpoint.pt" for s in specs]
+    deadline = time.monotonic() + 120
+    while not all(c.exists() for c in checkpoints) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert all(c.exists() for c in checkpoints), "the runs never wrote a checkpoint"
+    os.killpg(proc.pid, signal.SIGINT)
+    output, _ = proc.communicate(timeout=60)
+    assert proc.returncode != 0 and "interrupted" in output
+    left = "?"
+    for _ in range(40):  # nothing of the sweep's process group may be left after a few seconds
+        time.sleep(0.25)
+        left = subprocess.run(["ps", "-o", "pid,stat,args", "-g", str(proc.pid)], capture_output=True,
+                              text=True).stdout.strip().splitlines()[1:]
+        left = [line for line in left if " Z" not in line]
+        if not left:
+            break
+    assert not left, left
+    assert not any(is_done(s.run_dir) for s in specs)
+    # The rerun resumes from the checkpoints (a small budget so that it finishes now).
+    steps_before = [int(float(_strip(Path(s.run_dir) / "progress.csv")[-1]["env_steps"])) for s in specs]
+    short = [RunSpec(s.run_dir, {**s.config, "steps": max(steps_before) + 256}) for s in specs]
+    results = run_sweep(short, workers=2, show_progress=False, log=lambda m: None)
+    assert [r.status for r in results] == ["done", "done"]
