@@ -32,7 +32,7 @@ def test_report_from_fabricated_runs(tmp_path: Path) -> None:
     assert gail.seed_hitting_times == (float("inf"), 3000.0)
     assert mix.hitting_time == 2000 and mix.seed_hitting_times == (2000.0, 1000.0)
     (comparison,) = report.comparisons
-    assert comparison["p_beats"] == 1.0
+    assert comparison["p_beats"] == 1.0 and comparison["bound"] == "<="  # GAIL's median is beyond the budget
     table = (tmp_path / "table.md").read_text()
     assert "> 3,000" in table and "2,000" in table and "MixGAIL vs GAIL" in table
     assert (tmp_path / "table.csv").read_text().startswith("method,")

@@ -148,23 +148,43 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
         for s in summaries:
             if s is base:
                 continue
-            ratio, interval = hitting_time_ratio(s.seed_hitting_times, base.seed_hitting_times)
+            # Seeds that never hit are censored at the budget: with them the ratio is a bound
+            # (the true hitting time is later than the budget), which the text marks.
+            censor = lambda ts, b: [min(t, b) for t in ts]  # noqa: E731
+            ratio, interval = hitting_time_ratio(censor(s.seed_hitting_times, s.budget),
+                                                 censor(base.seed_hitting_times, base.budget))
             comparisons.append(
                 {
                     "method": s.label,
                     "baseline": base.label,
                     "ratio": ratio,
                     "interval": interval,
+                    "bound": _bound(s.median_hitting_time, base.median_hitting_time),
                     "p_beats": probability_of_beating(s.seed_hitting_times, base.seed_hitting_times),
                 }
             )
     return Report(summaries, comparisons, warnings, dict(by_label))
 
 
+def _bound(median: float, baseline_median: float) -> str:
+    """"<=" when only the baseline's median is beyond the budget, ">=" the other way round,
+    "n/a" when both are (nothing to compare), "" when both are observed."""
+    if math.isinf(median) and math.isinf(baseline_median):
+        return "n/a"
+    if math.isinf(baseline_median):
+        return "<="
+    if math.isinf(median):
+        return ">="
+    return ""
+
+
 def _ratio_text(c: dict) -> str:
+    if c["bound"] == "n/a":
+        return "n/a (neither median is within the budget)"
     r, (lo, hi) = c["ratio"], c["interval"]
-    fmt = lambda x: "inf" if x == math.inf else ("n/a" if not math.isfinite(x) else f"{x:.2f}")  # noqa: E731
-    return f"{fmt(r)} [{fmt(lo)}, {fmt(hi)}]"
+    note = {"<=": " (an upper bound: the baseline's median is beyond the budget, counted at the budget)",
+            ">=": " (a lower bound: this method's median is beyond the budget, counted at the budget)"}.get(c["bound"], "")
+    return f"{c['bound']}{r:.2f} [{lo:.2f}, {hi:.2f}]{note}"
 
 
 def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
