@@ -55,7 +55,9 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     run = data_dir / "undertrained_ppo"
     log(f"training an under-trained PPO policy on {env} for {train_steps:,} steps (negative demonstrations)")
     config = ExpertConfig(
-        env=env, algo="ppo", steps=train_steps, seed=seed, checkpoint_every=max(train_steps // 10, 1),
+        # Fine-grained checkpoints: on an easy course PPO goes from crashing to driving it in a
+        # few thousand steps, and the interesting negatives lie in between.
+        env=env, algo="ppo", steps=train_steps, seed=seed, checkpoint_every=max(train_steps // 30, 1),
         eval_every=train_steps, eval_episodes=4, env_kwargs=dict(env_kwargs or {}),
     )
     train_expert(config, run, resume=(run / "config.json").exists() and not (run / "policy.pt").exists())
