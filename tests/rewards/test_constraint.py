@@ -8,7 +8,12 @@ import torch
 
 import mixgail
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import FORMS, ConstraintReward, constraint_reward
+from mixgail.rewards.constraint import (
+    FORMS,
+    ConstraintReward,
+    compile_kernel,
+    constraint_reward,
+)
 
 
 def _sets(seed: int = 0, dim: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -85,8 +90,8 @@ def test_chunked_float32_matches_float64_reference(alpha: float) -> None:
     # Reference: direct formula in float64 on the standardised states.
     union = np.concatenate([expert, negative])
     mu, sd = union.mean(0), union.std(0)
-    z = lambda x: (x - mu) / sd  # noqa: E731
-    def log_mean_k(q, s):  # noqa: E306
+    z = lambda x: (x - mu) / sd
+    def log_mean_k(q, s):
         d2 = ((z(q)[:, None, :] - z(s)[None, :, :]) ** 2).sum(-1)
         logk = -(alpha + 1) / 2 * np.log1p(d2 / alpha)
         mx = logk.max(1, keepdims=True)
@@ -131,3 +136,77 @@ def test_bad_states() -> None:
         ConstraintReward(expert, np.full((3, 3), np.nan))
     with pytest.raises(MixgailError, match="dimension"):
         ConstraintReward(expert, negative)(np.zeros((2, 4)))
+
+
+# ---------------------------------------------------------------- exact: the fused kernel (issue 4)
+def _float64_reference(queries: np.ndarray, expert: np.ndarray, negative: np.ndarray, alpha: float) -> np.ndarray:
+    """The kernel-ratio formula evaluated directly in float64 (union standardisation)."""
+    union = np.concatenate([expert, negative])
+    mu, sd = union.mean(0), np.maximum(union.std(0), 1e-6)
+
+    def log_mean_k(q: np.ndarray, s: np.ndarray) -> np.ndarray:
+        d2 = ((((q - mu) / sd)[:, None, :] - ((s - mu) / sd)[None, :, :]) ** 2).sum(-1)
+        logk = -(alpha + 1) / 2 * np.log1p(d2 / alpha)
+        mx = logk.max(1, keepdims=True)
+        return mx[:, 0] + np.log(np.exp(logk - mx).mean(1))
+
+    return 1 / (1 + np.exp(log_mean_k(queries, negative) - log_mean_k(queries, expert)))
+
+
+def test_fused_kernel_folds_rank_deficient_sets_exactly() -> None:
+    # A constant column and a column that is an exact linear combination of two others: the
+    # fused layout drops both directions and folds the query's offset along them in.
+    rng = np.random.default_rng(4)
+    base = rng.normal(size=(400, 4))
+    expert = np.column_stack([base, np.full(400, 3.0), base[:, 0] - 2 * base[:, 1]])
+    base_n = rng.normal(size=(300, 4)) - 1.0
+    negative = np.column_stack([base_n, np.full(300, 3.0), base_n[:, 0] - 2 * base_n[:, 1]])
+    queries = np.column_stack([rng.normal(size=(50, 4)), rng.normal(size=50) + 3.0, rng.normal(size=50)])
+    cor = ConstraintReward(expert, negative)
+    assert cor.expert.fused_layout().points_t.shape[0] == 4  # rank 4 of 6
+    np.testing.assert_allclose(cor(queries), _float64_reference(queries, expert, negative, 1.0), atol=1e-6)
+
+
+def test_fused_kernel_matches_the_tiled_float64_path() -> None:
+    expert, negative = _sets(dim=5)
+    queries = np.random.default_rng(5).normal(size=(301, 5)) * 3  # not a multiple of the query group
+    fused = ConstraintReward(expert, negative)(queries)
+    tiled = ConstraintReward(expert, negative, dtype=torch.float64)(queries)
+    np.testing.assert_allclose(fused, tiled, atol=2e-7)
+    for batch in (1, 2, 4):  # short query groups repeat a row internally; only real rows count
+        np.testing.assert_allclose(ConstraintReward(expert, negative)(queries[:batch]), fused[:batch], atol=1e-7)
+
+
+def test_state_dict_round_trip_is_bit_exact() -> None:
+    # Large offsets and small spreads: a float32 copy of the raw states would lose digits.
+    expert, negative = _sets()
+    expert, negative = expert * 1e-3 + 500.0, negative * 1e-3 + 500.0
+    cor = ConstraintReward(expert, negative)
+    q = expert[:7] + 1e-4
+    np.testing.assert_array_equal(ConstraintReward.from_state_dict(cor.state_dict())(q), cor(q))
+
+
+def test_method_auto_is_exact_for_small_sets() -> None:
+    expert, negative = _sets()
+    assert ConstraintReward(expert, negative, method="auto").resolved_method == "exact"
+
+
+def test_kernel_compiles_without_a_writable_cache(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "not-a-directory"
+    blocker.write_text("")
+    monkeypatch.setenv("MIXGAIL_KERNEL_CACHE", str(blocker / "kernels"))
+    source = "@nb.njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+    assert compile_kernel("test_twice", source, "twice")(21) == 42
+
+
+def test_a_call_keeps_torchs_thread_count() -> None:
+    # numba's OpenMP layer shares the runtime with torch: a CoR call must not move a run that
+    # pinned torch to one thread (the trainer's torch_threads) onto two.
+    expert, negative = _sets()
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        ConstraintReward(expert, negative)(expert[:5])
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

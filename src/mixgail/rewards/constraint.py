@@ -31,16 +31,19 @@ Methods:
 ``"exact"``
     Every demonstration state contributes; the only error is floating point. For
     ``alpha = 1`` (the default) and float32 the kernel sums run in one fused numba kernel per
-    state dimension (:func:`fused_kernel_sums`): ``1 + ||x - y||^2 = (1 + ||x||^2) + ||y||^2
-    - 2 x.y`` is folded into one dot product per pair, four queries share each demo-state
-    load, and ``1 / (1 + d^2)`` is summed in registers (it cannot underflow for any finite
-    d), in float32 blocks of 4,096 pairs added into float64. Nothing of size
-    (queries x demo states) is ever written to memory. Other alphas, and ``dtype=float64``,
-    use (query chunk x demo chunk) tiles: one GEMM gives ``1 + d^2 / a`` directly (augmented
-    operands), then a streaming log-sum-exp; memory stays under ``max_tile_elements``.
-    The cost is fixed by the FMA rate: ``D + 1`` multiply-adds per pair, so on a 2-core
-    AVX-512 machine (16 float32 FMA lanes per core per cycle at ~2.6 GHz) 50k demo states in
-    29 dimensions cap near 55k queries/s; docs/cor.md has the measured figures.
+    state dimension (:func:`fused_kernel_sums`): each set is centred and rotated onto its
+    principal directions, dropping those it has no extent along (Racing-v0: rank 27 of 29),
+    so ``1 + ||x - y||^2 = (1 + ||x - c||^2) + ||z(y)||^2 - 2 z(x).z(y)`` costs k + 1
+    multiply-adds per pair; three queries share each demo-state load, and
+    ``1 / (1 + d^2)`` is summed in registers (it cannot underflow for any finite d), in
+    float32 blocks of 4,096 pairs added into float64 (measured max |CoR error| against
+    float64: 2e-7). Nothing of size (queries x demo states) is written to memory. Other
+    alphas, and ``dtype=float64``, use (query chunk x demo chunk) tiles: one GEMM gives
+    ``1 + d^2 / a`` directly (augmented operands), then a streaming log-sum-exp; memory stays
+    under ``max_tile_elements``. The fused kernel is bound by the FMA rate: on the 2-core
+    AVX-512 EPYC (16 float32 FMA lanes per core per cycle, 2.6 GHz), 50k demo states cap
+    near 59k queries/s at rank 27 and 79k at rank 20, below issue 4's 100k target;
+    docs/cor.md has the measured figures.
 ``"knn"`` (kernel-ratio only)
     Sub-linear in the set size: :mod:`mixgail.rewards.cor_knn` (faiss k-means clusters; exact
     kernel terms over the states of the clusters nearest each query, which hold its nearest
@@ -79,15 +82,17 @@ METHODS = ("exact", "knn", "auto")
 AUTO_KNN_MIN_STATES = 100_000
 """``method="auto"`` uses knn above this many demonstration states (expert + negative).
 
-Below it exact is affordable (>= ~10k queries/s on 2 cores, no approximation, no build
-time); above it exact cost grows linearly while knn stays flat (bench/cor_scale.py).
+Below it exact is affordable (25-33k queries/s on 2 cores at 100k states; no approximation,
+no build) and knn's error is largest; above it exact cost grows linearly (~600-1,100
+queries/s at 1M) while knn stays at ~150k (bench/cor_scale.py, docs/cor.md).
 """
 
 ArrayLike = np.ndarray | torch.Tensor
 
 _QUERY_GROUP = 3
 """Queries per fused-kernel iteration: each demo-state load feeds three dot products
-(measured on the 2-core EPYC: 3 beats 2 by ~15% and 4 by ~30%; more spills registers)."""
+(measured on the 2-core EPYC, bench/cor_exact.py: 3 beats 2 by 0-15% and 4 by 30-70%;
+more queries spill registers)."""
 _DEMO_BLOCK = 4096
 """Pairs summed in float32 before they are added into the float64 total."""
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -173,11 +178,11 @@ def compile_kernel(name: str, source: str, entry: str) -> Callable[..., Any]:
         return getattr(module, entry)
     except OSError:
         namespace: dict[str, Any] = {}
-        exec(compile(text.replace("cache=True", "cache=False"), f"<{module_name}>", "exec"), namespace)
+        exec(compile(text.replace("cache=True", "cache=False"), f"<{module_name}>", "exec"), namespace)  # noqa: S102 (our generated source)
         return namespace[entry]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _fused_alpha1_kernel(dim: int) -> Callable[..., None]:
     """The fused exact kernel of :func:`fused_kernel_sums` for one state dimension."""
     g = _QUERY_GROUP
@@ -185,7 +190,7 @@ def _fused_alpha1_kernel(dim: int) -> Callable[..., None]:
         f"@nb.njit(fastmath={FASTMATH_SOURCE}, parallel=True, nogil=True, cache=True)",
         "def fused_sum(xs, cq, yt, ysq, out):",
         "    num_q = xs.shape[0]",
-        "    num_y = yt.shape[1]",
+        "    num_y = ysq.shape[0]",  # yt rows are padded (padded_rows)
         f"    for grp in nb.prange((num_q + {g - 1}) // {g}):",
     ]
     for k in range(g):  # a short last group repeats its last query; only real rows are written
@@ -210,16 +215,43 @@ def _fused_alpha1_kernel(dim: int) -> Callable[..., None]:
     return compile_kernel(f"cor_exact_d{dim}", "\n".join(lines) + "\n", "fused_sum")
 
 
-def numba_threads() -> int:
-    """Threads the numba kernels use: torch's setting (the trainer's ``torch_threads``),
-    capped by numba's pool."""
-    return max(1, min(torch.get_num_threads(), nb.config.NUMBA_NUM_THREADS))
+def run_on_torch_threads(kernel: Callable[..., Any], *args: Any) -> None:
+    """Run a parallel numba kernel on torch's intra-op thread count (the trainer's
+    ``torch_threads``), capped by numba's pool.
+
+    numba's OpenMP threading layer shares the OpenMP runtime with torch: launching it, or
+    setting its thread count, also changes what ``torch.get_num_threads()`` reports. So
+    torch's count is read first and put back afterwards (a run pinned to one thread stays
+    on one thread).
+    """
+    wanted = torch.get_num_threads()
+    nb.set_num_threads(max(1, min(wanted, nb.config.NUMBA_NUM_THREADS)))
+    try:
+        kernel(*args)
+    finally:
+        if torch.get_num_threads() != wanted:
+            torch.set_num_threads(wanted)
 
 
 _RANK_TOL = 1e-12
 """Principal directions with variance below this fraction of the largest are dropped from the
 fused layout: the states have no extent along them (constant or exactly dependent columns),
 so their share of every distance is the query's own offset, folded in exactly."""
+
+
+def padded_rows(a: np.ndarray) -> np.ndarray:
+    """``a (k, M)`` as C-contiguous float32 with each row padded to an odd multiple of 64 bytes.
+
+    The kernels read k rows at the same column: with a row stride that is a multiple of 4 KiB
+    (e.g. 1,024 clusters x 2 x 4 bytes) all k loads fall into one L1 cache set and thrash
+    (measured 7x slower). An odd multiple of the 64-byte line spreads them over distinct sets.
+    Columns past M are zero and never read.
+    """
+    k, m = a.shape
+    width = 16 * (2 * ((m + 31) // 32) + 1)  # 16 float32 = 64 bytes, times an odd number
+    out = np.zeros((k, width), np.float32)
+    out[:, :m] = a
+    return out
 
 
 @dataclass
@@ -238,9 +270,19 @@ class FusedLayout:
     basis: np.ndarray
     """(D, k) float64 orthonormal principal directions."""
     points_t: np.ndarray
-    """(k, M) float32 ``-2 z(y)`` (transposed: the kernel vectorises over demo states)."""
+    """(k, >= M) float32 ``-2 z(y)`` (transposed: the kernel vectorises over demo states;
+    rows padded by :func:`padded_rows`, columns past M unused)."""
     sq_norms: np.ndarray
     """(M,) float32 ``||z(y)||^2``."""
+
+    def project(self, centred: np.ndarray) -> np.ndarray:
+        """``z = basis' (x - c)`` for ``centred = x - c (Q, D)``: (Q, k) float32.
+
+        Through torch (its thread setting) rather than numpy, whose OpenBLAS threads keep
+        spinning after the call and steal the cores from the numba kernel that follows.
+        """
+        z = torch.mm(torch.from_numpy(np.ascontiguousarray(centred)), torch.from_numpy(self.basis))
+        return np.ascontiguousarray(z.numpy(), dtype=np.float32)
 
     @classmethod
     def build(cls, points: np.ndarray) -> FusedLayout:
@@ -252,7 +294,7 @@ class FusedLayout:
         keep = eigval > _RANK_TOL * max(float(eigval[-1]), 1e-300)
         basis = eigvec[:, keep] if keep.any() else eigvec[:, -1:]
         z = centred @ basis
-        return cls(center, basis, np.ascontiguousarray(-2.0 * z.T, dtype=np.float32),
+        return cls(center, basis, padded_rows(-2.0 * z.T),
                    np.einsum("ij,ij->i", z, z).astype(np.float32))
 
 
@@ -270,15 +312,10 @@ def fused_kernel_sums(x: np.ndarray, layout: FusedLayout) -> np.ndarray:
     if x.shape[0] == 0:
         return out
     xc = np.asarray(x, dtype=np.float64) - layout.center
-    z = np.ascontiguousarray(xc @ layout.basis, dtype=np.float32)
+    z = layout.project(xc)
     cq = (1.0 + np.einsum("ij,ij->i", xc, xc)).astype(np.float32)
     kernel = _fused_alpha1_kernel(z.shape[1])
-    previous = nb.get_num_threads()
-    nb.set_num_threads(numba_threads())
-    try:
-        kernel(z, cq, layout.points_t, layout.sq_norms, out)
-    finally:
-        nb.set_num_threads(previous)
+    run_on_torch_threads(kernel, z, cq, layout.points_t, layout.sq_norms, out)
     return out
 
 
@@ -339,12 +376,14 @@ class ConstraintReward:
             which one runs.
         num_pairs: pairs sampled for ``form="pairwise"`` (default max(N_E, N_N)).
         seed: seed of the pairing for ``form="pairwise"`` and of the knn clustering.
-        dtype: computation dtype (float32 default; float64 for reference checks).
+        dtype: computation dtype of the exact method (float32 default; float64 for reference
+            checks); knn always computes in float32.
         max_tile_elements: upper bound on the (queries x demo states) tile held in memory.
         state_mean, state_std: ``(D,)`` standardisation to use instead of the union's
             statistics (e.g. to keep one standardisation across data sets).
         knn_clusters: knn: clusters per set (default :func:`mixgail.rewards.cor_knn.default_clusters`).
-        knn_probe: knn: clusters nearest each query whose states are summed exactly.
+        knn_probe: knn: clusters nearest each query whose states are summed exactly
+            (default :func:`mixgail.rewards.cor_knn.default_probe`: 2 up to alpha = 4).
         knn_index: knn: a saved index (``state_dict()["knn_index"]``) to use instead of
             building one.
 
@@ -366,7 +405,7 @@ class ConstraintReward:
         state_mean: ArrayLike | None = None,
         state_std: ArrayLike | None = None,
         knn_clusters: int | None = None,
-        knn_probe: int = 2,
+        knn_probe: int | None = None,
         knn_index: dict[str, Any] | None = None,
     ) -> None:
         if not (isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha > 0):
@@ -409,6 +448,12 @@ class ConstraintReward:
                 torch.randint(len(self.negative), (n,), generator=gen),
             )
         self.seed = int(seed)
+        if knn_probe is None:
+            from mixgail.rewards.cor_knn import (
+                default_probe,  # lazy: cor_knn imports this module
+            )
+
+            knn_probe = default_probe(self.alpha)
         if not (isinstance(knn_probe, (int, np.integer)) and knn_probe >= 1):
             raise MixgailError(f"knn_probe must be an integer >= 1, got {knn_probe!r}")
         self.knn_probe = int(knn_probe)
@@ -467,7 +512,7 @@ class ConstraintReward:
             seed=state.get("seed", 0),
             state_mean=state.get("state_mean"),
             state_std=state.get("state_std"),
-            knn_probe=state.get("knn_probe", 2),
+            knn_probe=state.get("knn_probe"),
             knn_index=state.get("knn_index"),
         )
 
@@ -482,7 +527,9 @@ class ConstraintReward:
         return self.expert if name == "expert" else self.negative
 
     def _build_knn(self, clusters: int | None, saved: dict[str, Any] | None) -> dict[str, ClusterIndex]:
-        from mixgail.rewards.cor_knn import ClusterIndex  # lazy: faiss is only needed here
+        from mixgail.rewards.cor_knn import (
+            ClusterIndex,  # lazy: faiss is only needed here
+        )
 
         indexes = {}
         for offset, name in enumerate(("expert", "negative")):

@@ -417,6 +417,8 @@ class AdversarialTrainer:
                 "env_steps": self.rollout.env_steps,
             },
             "env_state": env_state,
+            # CoR's standardisation and, for method knn, its cluster index: built once per run.
+            "cor": self.cor.state_dict() if self.cor is not None else None,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -431,6 +433,8 @@ class AdversarialTrainer:
         self.next_eval = int(state["next_eval"])
         self.elapsed = float(state["elapsed"])
         self.prev_initial_values = state["prev_initial_values"]
+        if state.get("cor") is not None:
+            self.cor = ConstraintReward.from_state_dict(state["cor"])
         set_rng_state(state["rng"])
         self.disc_gen.set_state(state["disc_gen"])
         self.critic_gen.set_state(state["critic_gen"])

@@ -14,6 +14,7 @@ from typing import Any
 from mixgail.algos.eta import ETA_SCHEDULES, validate_eta
 from mixgail.errors import MixgailError
 from mixgail.rewards.constraint import FORMS as COR_FORMS
+from mixgail.rewards.constraint import METHODS as COR_METHODS
 from mixgail.rewards.gail import REWARD_FORMS
 
 ALGOS = ("gail", "mixgail", "mixgail-gradient")
@@ -45,7 +46,7 @@ class AdversarialConfig:
     cor_form: str = "kernel-ratio"
     """CoR form: kernel-ratio (default reconstruction) | pairwise | nearest."""
     cor_method: str = "exact"
-    """How CoR is computed (exact)."""
+    """How CoR is computed: exact | knn (sub-linear, max |error| 0.01) | auto (knn above 100k demo states)."""
     reward_form: str = "-logD"
     """Policy reward from D: -logD (paper) | log(1-D) | logit | env (the true reward instead
     of D's: a sanity check of the RL machinery, not imitation)."""
@@ -126,6 +127,8 @@ class AdversarialConfig:
             raise MixgailError(f"unknown eta schedule {self.eta_schedule!r}")
         if self.cor_form not in COR_FORMS:
             raise MixgailError(f"unknown CoR form {self.cor_form!r}; known: {', '.join(COR_FORMS)}")
+        if self.cor_method not in COR_METHODS:
+            raise MixgailError(f"unknown CoR method {self.cor_method!r}; known: {', '.join(COR_METHODS)}")
         if self.reward_form not in REWARD_FORMS:
             raise MixgailError(f"unknown reward form {self.reward_form!r}; known: {', '.join(REWARD_FORMS)}")
         positive = {
