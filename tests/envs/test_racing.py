@@ -368,3 +368,23 @@ def test_unknown_track_lists_the_known_ones():
 def test_invalid_parameters_raise(kwargs):
     with pytest.raises(MixgailError):
         RacingEnv(**kwargs)
+
+
+def test_snapshot_restores_the_exact_state():
+    import gymnasium as gym
+
+    env = gym.make_vec("mixgail/Racing-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    rng = np.random.default_rng(3)
+    acts = np.stack([rng.uniform([-1, 0, 0], [1, 1, 1], size=(3, 3)) for _ in range(300)]).astype(np.float32)
+    for t in range(100):
+        env.step(acts[t])
+    snap = env.unwrapped.get_state()
+    first = [env.step(acts[t]) for t in range(100, 300)]
+    other = gym.make_vec("mixgail/Racing-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    other.reset(seed=42)
+    other.unwrapped.set_state(snap)
+    for t, ref in zip(range(100, 300), first):
+        got = other.step(acts[t])
+        np.testing.assert_array_equal(got[0], ref[0])
+        np.testing.assert_array_equal(got[1], ref[1])

@@ -27,7 +27,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -41,6 +40,7 @@ from mixgail.envs.racing import (
     draw,
     observation_space,
 )
+from mixgail.envs.vector_state import restore, snapshot, sub_env_generators
 from mixgail.errors import MixgailError
 
 __all__ = ["RacingVectorEnv"]
@@ -90,21 +90,24 @@ class RacingVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ seeding
     def _seed(self, seed: int | Sequence[int | None] | None) -> None:
-        if seed is None:
-            if self._rngs is None:  # first reset without a seed: fresh entropy per env
-                self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
-            return
-        if isinstance(seed, (int, np.integer)):
-            seeds: list[int | None] = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset(seed=...) needs {self.num_envs} seeds, got {len(seeds)}")
-        old = self._rngs
-        self._rngs = [
-            seeding.np_random(s)[0] if s is not None or old is None else old[i]
-            for i, s in enumerate(seeds)
-        ]
+        self._rngs = sub_env_generators(self.num_envs, seed, self._rngs)
+
+    # ------------------------------------------------------------------ snapshots
+    def _buffers(self) -> dict[str, np.ndarray]:
+        sim = self.sim
+        return {"state": sim.state, "fc": sim._fc, "ic": sim._ic, "obs": sim.obs, "rewards": sim.rewards,
+                "terminated": sim.terminated, "truncated": sim.truncated, "end": sim.end}
+
+    def get_state(self) -> dict[str, Any]:
+        """The full simulation state and every sub-env's RNG (checkpoint-safe values)."""
+        return snapshot(self._buffers(), self._rngs)
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`'s snapshot: stepping then continues exactly as before."""
+        rngs = restore(state, self._buffers())
+        if rngs is not None and len(rngs) != self.num_envs:
+            raise MixgailError(f"env snapshot has {len(rngs)} sub-envs, this env {self.num_envs}")
+        self._rngs = rngs
 
     @property
     def np_random_generators(self) -> list[np.random.Generator]:

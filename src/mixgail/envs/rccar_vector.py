@@ -27,13 +27,12 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from mixgail.envs.rccar import RCCarConfig, RCCarSim, check_actions
 from mixgail.envs.render import render_top_view
-from mixgail.envs.vector_state import restore, snapshot
+from mixgail.envs.vector_state import restore, snapshot, sub_env_generators
 from mixgail.errors import MixgailError
 
 __all__ = ["RCCarVectorEnv"]
@@ -92,21 +91,7 @@ class RCCarVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ seeding
     def _seed(self, seed: int | Sequence[int | None] | None) -> None:
-        if seed is None:
-            if self._rngs is None:  # first reset without a seed: fresh entropy per env
-                self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
-            return
-        if isinstance(seed, (int, np.integer)):
-            seeds: list[int | None] = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset(seed=...) needs {self.num_envs} seeds, got {len(seeds)}")
-        old = self._rngs
-        self._rngs = [
-            seeding.np_random(s)[0] if s is not None or old is None else old[i]
-            for i, s in enumerate(seeds)
-        ]
+        self._rngs = sub_env_generators(self.num_envs, seed, self._rngs)
 
     @property
     def np_random_generators(self) -> list[np.random.Generator]:

@@ -10,7 +10,7 @@ another env configuration is refused.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,3 +49,28 @@ def restore(state: Mapping[str, Any], buffers: Mapping[str, np.ndarray]) -> list
         gen.bit_generator.state = s
         rngs.append(gen)
     return rngs
+
+
+def sub_env_generators(
+    num_envs: int, seed: int | Sequence[int | None] | None, current: list[np.random.Generator] | None
+) -> list[np.random.Generator]:
+    """The per-sub-env Generators after ``reset(seed=...)``, as Gymnasium's vector envs seed.
+
+    ``seed`` an int: sub-env i gets ``seed + i``; a sequence: one seed (or None: keep that
+    sub-env's generator) per sub-env; None: keep ``current``, or fresh entropy on the first
+    reset.
+    """
+    from gymnasium.utils import seeding
+
+    if seed is None:
+        return current if current is not None else [seeding.np_random(None)[0] for _ in range(num_envs)]
+    if isinstance(seed, (int, np.integer)):
+        seeds: list[int | None] = [int(seed) + i for i in range(num_envs)]
+    else:
+        seeds = list(seed)
+        if len(seeds) != num_envs:
+            raise ValueError(f"reset(seed=...) needs {num_envs} seeds, got {len(seeds)}")
+    return [
+        seeding.np_random(s)[0] if s is not None or current is None else current[i]
+        for i, s in enumerate(seeds)
+    ]

@@ -27,7 +27,6 @@ import os
 from typing import Any, Sequence
 
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -38,6 +37,7 @@ from mixgail.envs.torcs.install import find_torcs
 from mixgail.envs.torcs.launch import TorcsFailure
 from mixgail.envs.torcs.worker import CURVATURE_KEY, INFO_RAW, TorcsWorker
 from mixgail.errors import MixgailError
+from mixgail.envs.vector_state import sub_env_generators
 
 __all__ = ["TorcsVectorEnv", "default_cpus"]
 
@@ -206,21 +206,8 @@ class TorcsVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ seeding
     def _seed(self, seed: int | Sequence[int | None] | None) -> None:
-        if seed is None:
-            if self._rngs is None:
-                self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
-            return
-        if isinstance(seed, (int, np.integer)):
-            seeds: list[int | None] = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset(seed=...) needs {self.num_envs} seeds, got {len(seeds)}")
-        old = self._rngs
-        self._rngs = [seeding.np_random(s)[0] if s is not None or old is None else old[i]
-                      for i, s in enumerate(seeds)]
+        self._rngs = sub_env_generators(self.num_envs, seed, self._rngs)
 
-    # ------------------------------------------------------------------ API
     def _info(self) -> dict[str, Any]:
         recs = self._recs
         raw = recs["raw"].copy()  # one copy; the entries below are views of it
