@@ -40,13 +40,13 @@ from mixgail.envs.racing import (
     draw,
     observation_space,
 )
-from mixgail.envs.vector_state import restore, snapshot, sub_env_generators
+from mixgail.envs.vector_state import Snapshots, sub_env_generators
 from mixgail.errors import MixgailError
 
 __all__ = ["RacingVectorEnv"]
 
 
-class RacingVectorEnv(VectorEnv):
+class RacingVectorEnv(Snapshots, VectorEnv):
     """B ``mixgail/Racing-v0`` cars stepped together (see the module docstring).
 
     Args:
@@ -97,17 +97,6 @@ class RacingVectorEnv(VectorEnv):
         sim = self.sim
         return {"state": sim.state, "fc": sim._fc, "ic": sim._ic, "obs": sim.obs, "rewards": sim.rewards,
                 "terminated": sim.terminated, "truncated": sim.truncated, "end": sim.end}
-
-    def get_state(self) -> dict[str, Any]:
-        """The full simulation state and every sub-env's RNG (checkpoint-safe values)."""
-        return snapshot(self._buffers(), self._rngs)
-
-    def set_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`get_state`'s snapshot: stepping then continues exactly as before."""
-        rngs = restore(state, self._buffers())
-        if rngs is not None and len(rngs) != self.num_envs:
-            raise MixgailError(f"env snapshot has {len(rngs)} sub-envs, this env {self.num_envs}")
-        self._rngs = rngs
 
     @property
     def np_random_generators(self) -> list[np.random.Generator]:

@@ -32,7 +32,7 @@ from gymnasium.vector.utils import batch_space
 
 from mixgail.envs.rccar import RCCarConfig, RCCarSim, check_actions
 from mixgail.envs.render import render_top_view
-from mixgail.envs.vector_state import restore, snapshot, sub_env_generators
+from mixgail.envs.vector_state import Snapshots, sub_env_generators
 from mixgail.errors import MixgailError
 
 __all__ = ["RCCarVectorEnv"]
@@ -40,7 +40,7 @@ __all__ = ["RCCarVectorEnv"]
 _INFO_KEYS = ("wall_index", "progress", "collision")
 
 
-class RCCarVectorEnv(VectorEnv):
+class RCCarVectorEnv(Snapshots, VectorEnv):
     """B ``mixgail/RCCar-v0`` cars stepped together (see the module docstring).
 
     Args:
@@ -104,17 +104,6 @@ class RCCarVectorEnv(VectorEnv):
     def _buffers(self) -> dict[str, np.ndarray]:
         sim = self.sim
         return {"f": sim._f, "n": sim._n, "b": sim._b, "obs": sim.obs}
-
-    def get_state(self) -> dict[str, Any]:
-        """The full simulation state and every sub-env's RNG (checkpoint-safe values)."""
-        return snapshot(self._buffers(), self._rngs)
-
-    def set_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`get_state`'s snapshot: stepping then continues exactly as before."""
-        rngs = restore(state, self._buffers())
-        if rngs is not None and len(rngs) != self.num_envs:
-            raise MixgailError(f"env snapshot has {len(rngs)} sub-envs, this env {self.num_envs}")
-        self._rngs = rngs
 
     # ---------------------------------------------------------------------- API
     def _info(self) -> dict[str, Any]:

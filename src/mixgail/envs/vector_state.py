@@ -74,3 +74,28 @@ def sub_env_generators(
         seeding.np_random(s)[0] if s is not None or current is None else current[i]
         for i, s in enumerate(seeds)
     ]
+
+
+class Snapshots:
+    """``get_state`` / ``set_state`` for a native batched env that lists its buffers.
+
+    The env class provides ``_buffers() -> {name: array}`` (every array that holds state),
+    ``num_envs`` and ``_rngs`` (its per-sub-env generators, None before the first reset).
+    """
+
+    num_envs: int
+    _rngs: list[np.random.Generator] | None
+
+    def _buffers(self) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def get_state(self) -> dict[str, Any]:
+        """The full simulation state and every sub-env's RNG (checkpoint-safe values)."""
+        return snapshot(self._buffers(), self._rngs)
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`get_state`'s snapshot: stepping then continues exactly as before."""
+        rngs = restore(state, self._buffers())
+        if rngs is not None and len(rngs) != self.num_envs:
+            raise MixgailError(f"env snapshot has {len(rngs)} sub-envs, this env {self.num_envs}")
+        self._rngs = rngs
