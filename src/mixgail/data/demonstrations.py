@@ -304,8 +304,9 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
     target = Path(path)
     if target.exists() and not force:
         raise MixgailError(f"{target} already exists (pass --force to overwrite)")
-    if not target.parent.is_dir():
+    if target.parent.exists() and not target.parent.is_dir():
         raise MixgailError(f"{target.parent} is not a directory")
+    target.parent.mkdir(parents=True, exist_ok=True)  # like every other output path
     token = uuid.uuid4().hex[:8]
     # Absolute: Minari's size bookkeeping joins relative paths twice.
     tmp = target.parent.absolute() / f".{target.name}.tmp-{token}"
