@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from mixgail.algos.eta import ETA_SCHEDULES, validate_eta
+from mixgail.algos.eta import validate_eta
 from mixgail.errors import MixgailError
 from mixgail.rewards.constraint import FORMS as COR_FORMS
 from mixgail.rewards.constraint import METHODS as COR_METHODS
@@ -123,8 +123,6 @@ class AdversarialConfig:
         if not (isinstance(self.eta0, (int, float)) and math.isfinite(self.eta0) and self.eta0 >= 0):
             raise MixgailError(f"eta must be >= 0, got {self.eta0}")
         validate_eta(self.eta0, str(self.eta_schedule), self.eta_decay)
-        if self.eta_schedule not in ETA_SCHEDULES:  # pragma: no cover - validate_eta covers it
-            raise MixgailError(f"unknown eta schedule {self.eta_schedule!r}")
         if self.cor_form not in COR_FORMS:
             raise MixgailError(f"unknown CoR form {self.cor_form!r}; known: {', '.join(COR_FORMS)}")
         if self.cor_method not in COR_METHODS:

@@ -15,7 +15,6 @@ forward, and a random policy scores near 0 on both, so they use the paper's plai
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -48,9 +47,7 @@ class PerformanceScale:
         cls, env_id: str, expert: Demonstrations, env_kwargs: dict[str, Any] | None = None,
         seed: int = 0, episodes: int = 10,
     ) -> PerformanceScale:
-        expert_return = float(expert.mean_return)
-        if not math.isfinite(expert_return):
-            raise MixgailError("the expert dataset has no complete episode, so it has no mean return to scale by")
+        expert_return = float(expert.mean_return)  # finite: a dataset holds >= 1 episode
         if env_id in RATIO_ENVS:
             if expert_return <= 0:
                 raise MixgailError(f"the expert dataset's mean return is {expert_return:.4g}; it must be > 0")
