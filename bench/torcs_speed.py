@@ -9,7 +9,8 @@ Measures (issue 6 targets in brackets):
   ``gymnasium.make`` env with its wrappers.
 * **two instances on two cores** [>= 1.8x one]: (a) two controller processes, each pinned
   with its TORCS to its own CPU (the same measure as the one-instance figure); (b) one
-  ``TorcsVectorEnv(num_envs=2)`` (one Python controller, two pinned TORCS processes).
+  ``TorcsVectorEnv`` with B = 2 and 8 (one Python controller stepping all, TORCS pinned
+  round-robin), with robots that block at once and robots that spin 100 us first.
 * **reset** [median <= 5 ms]: the in-process reset (RESET to the next episode's first
   observation), after episodes of 20 steps.
 * **spawn** [<= 20 ms]: ``torcs-bin`` launch to the first observation.
@@ -45,6 +46,8 @@ from mixgail.envs.torcs.install import find_torcs
 from mixgail.envs.torcs.worker import TorcsWorker
 
 TRACK = "g-track-1"
+ALL_CPUS = sorted(os.sched_getaffinity(0))
+"""The CPUs this process may use at start (measures pin it to one CPU and back)."""
 
 
 def _simple_driver(obs: np.ndarray) -> tuple[float, float, float]:
@@ -62,8 +65,12 @@ def _pin_self(cpu: int | None) -> None:
         os.sched_setaffinity(0, {cpu})
 
 
-def lockstep_rate(steps: int, cpu: int | None = 0) -> dict[str, float]:
-    """Raw lockstep steps/s of one worker (controller pinned with TORCS to ``cpu``)."""
+def lockstep_rate(steps: int, cpu: int | None = 0, barrier: Any = None) -> dict[str, float]:
+    """Raw lockstep steps/s of one worker (controller pinned with TORCS to ``cpu``).
+
+    With ``barrier``, the timed part starts only when every process of the measure has its
+    TORCS running and warmed up, so that the timed windows of parallel processes overlap.
+    """
     _pin_self(cpu)
     w = _worker(cpu)
     rng = np.random.default_rng(0)
@@ -71,6 +78,8 @@ def lockstep_rate(steps: int, cpu: int | None = 0) -> dict[str, float]:
         r = w.reset(rng)
         for _ in range(200):  # warm up
             r = w.step(*_simple_driver(r.obs))
+        if barrier is not None:
+            barrier.wait(timeout=120)
         t0 = time.perf_counter()
         episodes = 0
         for _ in range(steps):
@@ -78,29 +87,37 @@ def lockstep_rate(steps: int, cpu: int | None = 0) -> dict[str, float]:
             if r.end:
                 r = w.reset(rng)
                 episodes += 1
-        dt = time.perf_counter() - t0
+        t1 = time.perf_counter()
     finally:
         w.close()
-    return {"steps_per_s": steps / dt, "episodes": episodes}
+    return {"steps_per_s": steps / (t1 - t0), "episodes": episodes, "start": t0, "end": t1}
 
 
-def _child_rate(args: tuple[int, int, Any]) -> None:
-    steps, cpu, queue = args
-    queue.put(lockstep_rate(steps, cpu)["steps_per_s"])
+def _child_rate(args: tuple[int, int, Any, Any]) -> None:
+    steps, cpu, barrier, queue = args
+    queue.put(lockstep_rate(steps, cpu, barrier))
 
 
-def two_process_rate(steps: int) -> float:
-    """Total steps/s of two controller processes, each pinned with its TORCS to its CPU."""
+def two_process_rate(steps: int) -> dict[str, float]:
+    """Total steps/s of two controller processes, each pinned with its TORCS to its CPU.
+
+    Both start timing together (a barrier after warm-up) and run the same number of steps;
+    the total is all steps over the span from the first start to the last end, so a process
+    that finishes early does not inflate it.
+    """
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
-    cpus = sorted(os.sched_getaffinity(0))[:2]
-    procs = [ctx.Process(target=_child_rate, args=((steps, c, q),)) for c in cpus]
+    cpus = ALL_CPUS[:2]
+    barrier = ctx.Barrier(len(cpus))
+    procs = [ctx.Process(target=_child_rate, args=((steps, c, barrier, q),)) for c in cpus]
     for p in procs:
         p.start()
-    rates = [q.get(timeout=600) for _ in procs]
+    results = [q.get(timeout=600) for _ in procs]
     for p in procs:
         p.join()
-    return float(sum(rates))
+    span = max(r["end"] for r in results) - min(r["start"] for r in results)
+    return {"total_steps_per_s": len(results) * steps / span,
+            "per_process_steps_per_s": [r["steps_per_s"] for r in results]}
 
 
 def env_rates(steps: int) -> dict[str, float]:
@@ -124,19 +141,24 @@ def env_rates(steps: int) -> dict[str, float]:
     return out
 
 
-def vector_rate(steps: int) -> float:
-    """Env steps/s of TorcsVectorEnv(num_envs=2) (both TORCS pinned, Python free)."""
+def vector_rate(steps: int, num_envs: int = 2, spin_us: float = 100.0) -> float:
+    """Env steps/s of ``TorcsVectorEnv(num_envs)``: one Python controller (unpinned, batched
+    actions), the TORCS processes pinned round-robin to the CPUs, robots spinning
+    ``spin_us`` before they block."""
     from mixgail.envs.torcs.vector import TorcsVectorEnv
 
-    os.sched_setaffinity(0, set(os.sched_getaffinity(0)) | set(range(os.cpu_count() or 1)))
-    env = TorcsVectorEnv(num_envs=2, track=TRACK)
+    os.sched_setaffinity(0, ALL_CPUS)
+    env = TorcsVectorEnv(num_envs=num_envs, track=TRACK, spin_us=spin_us)
     try:
         obs, _ = env.reset(seed=0)
+        a = np.zeros((num_envs, 3), dtype=np.float32)
+        a[:, 1] = 0.5
+        n = max(steps // num_envs, 200)
         t0 = time.perf_counter()
-        for _ in range(steps):
-            a = np.array([_simple_driver(o) for o in obs], dtype=np.float32)
+        for _ in range(n):
+            a[:, 0] = (obs[:, 0] * math.pi - 0.5 * obs[:, 20]) / 0.366  # _simple_driver
             obs, *_ = env.step(a)
-        return 2 * steps / (time.perf_counter() - t0)
+        return num_envs * n / (time.perf_counter() - t0)
     finally:
         env.close()
 
@@ -223,11 +245,15 @@ def main() -> None:
     envs = env_rates(steps // 2)
     print(f"one instance, TorcsEnv unwrapped: {envs['env_unwrapped']:10,.0f} steps/s")
     print(f"one instance, gymnasium.make env: {envs['env_wrapped']:10,.0f} steps/s")
-    two = two_process_rate(steps)
+    pair = two_process_rate(steps)
+    two = pair["total_steps_per_s"]
+    each = ", ".join(f"{r:,.0f}" for r in pair["per_process_steps_per_s"])
     print(f"two instances, 2 processes:       {two:10,.0f} steps/s = {two / one:.2f}x  "
-          "[target >= 1.8x]")
-    vec = vector_rate(steps // 2)
-    print(f"two instances, TorcsVectorEnv(2): {vec:10,.0f} env steps/s = {vec / one:.2f}x")
+          f"(each {each})  [target >= 1.8x]")
+    vec = {}
+    for b, spin in ((2, 0.0), (2, 100.0), (8, 100.0)):
+        vec[f"B{b}_spin{spin:g}"] = r = vector_rate(steps, b, spin)
+        print(f"TorcsVectorEnv({b}), spin {spin:3g} us: {r:10,.0f} env steps/s = {r / one:.2f}x")
     resets = reset_times(50 if args.quick else 200)
     print(f"reset: median {1e3 * np.median(resets):.2f} ms, p90 {1e3 * np.quantile(resets, 0.9):.2f} ms"
           "  [target median <= 5 ms]")
@@ -245,8 +271,9 @@ def main() -> None:
         "one_instance_env_wrapped_steps_per_s": envs["env_wrapped"],
         "two_processes_steps_per_s": two,
         "two_processes_speedup": two / one,
-        "vector_env_2_steps_per_s": vec,
-        "vector_env_2_speedup": vec / one,
+        "two_processes_each_steps_per_s": pair["per_process_steps_per_s"],
+        "vector_env_steps_per_s": vec,
+        "vector_env_speedup": {k: v / one for k, v in vec.items()},
         "reset_ms_median": 1e3 * float(np.median(resets)),
         "reset_ms_p90": 1e3 * float(np.quantile(resets, 0.9)),
         "spawn_ms_median": 1e3 * float(np.median(spawns)),

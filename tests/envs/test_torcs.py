@@ -251,6 +251,8 @@ def test_vector_equals_single_and_autoresets():
         ended_at = None
         for t in range(n):
             obs, r, te, tr, info = venv.step(actions[t])
+            keys = [k for k in info if not k.startswith("_") and k != "final_info"]
+            assert all(info[f"_{k}"].shape == (2,) for k in keys)  # a mask for every key
             if (te | tr).any():
                 ended_at = t
                 assert info["_final_obs"].all() and tr.all()  # the time limit (50 steps)
@@ -270,6 +272,28 @@ def test_vector_equals_single_and_autoresets():
             assert np.array_equal(traj[50], final[i])
     finally:
         single.close()
+
+
+def test_spin_must_be_a_non_negative_number():
+    from mixgail.envs.torcs.launch import TorcsProcess
+
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="spin_us"):
+            TorcsProcess(None, TorcsConfig(), "road", spin_us=bad)
+
+
+@needs_torcs
+def test_blocking_and_spinning_robots_give_the_same_trajectory():
+    """The robot's wait for a command (spin, then block) changes timing, never results."""
+    actions = np.column_stack([np.full(80, 0.1), np.full(80, 0.8), np.zeros(80)])
+    runs = []
+    for spin in (0.0, 500.0):
+        env = _env(spin_us=spin)
+        try:
+            runs.append(_drive(env, actions, seed=3))
+        finally:
+            env.close()
+    assert np.array_equal(runs[0], runs[1])
 
 
 @needs_torcs

@@ -32,6 +32,8 @@
 
 #include <dlfcn.h>
 #include <poll.h>
+#include <sched.h>
+#include <time.h>
 #include <sys/prctl.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -110,6 +112,7 @@ struct Reply {
 struct Settings {
     int fd = -1;
     double timeout_s = 3600.0;
+    long spin_ns = 0;
     double offtrack_margin = 0.0;
     double stall_speed_kmh = 5.0;
     int stall_steps = 250;
@@ -356,6 +359,28 @@ void send_all(const void* buf, size_t n) {
 // Blocks for the next command; exits when the controller is gone or silent too long.
 Command recv_command() {
     Command c{};
+    // Spin first: a command that arrives while this thread is still running needs no
+    // wake-up, and a wake-up across CPUs (an inter-processor interrupt, a VM exit under a
+    // hypervisor) costs tens of microseconds, more than a whole simulation step. Each
+    // attempt yields, so a controller sharing this CPU is not starved.
+    if (g_cfg.spin_ns > 0) {
+        timespec t0{}, t{};
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (;;) {
+            ssize_t k = recv(g_cfg.fd, &c, sizeof(c), MSG_DONTWAIT);
+            if (k == static_cast<ssize_t>(sizeof(c))) {
+                if (c.op == OP_QUIT) _exit(0);
+                return c;
+            }
+            if (k == 0 || (k < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR))
+                _exit(0);
+            if (k > 0) _exit(0);
+            clock_gettime(CLOCK_MONOTONIC, &t);
+            if ((t.tv_sec - t0.tv_sec) * 1000000000L + (t.tv_nsec - t0.tv_nsec) > g_cfg.spin_ns)
+                break;
+            sched_yield();
+        }
+    }
     for (;;) {
         if (g_cfg.timeout_s > 0) {
             pollfd pfd{g_cfg.fd, POLLIN, 0};
@@ -723,6 +748,7 @@ void init_process() {
     g_cfg.fd = static_cast<int>(env_num("MIXGAIL_FD", -1.0));
     if (g_cfg.fd < 0) die("MIXGAIL_FD is not set: this robot runs under mixgail only");
     g_cfg.timeout_s = env_num("MIXGAIL_TIMEOUT", g_cfg.timeout_s);
+    g_cfg.spin_ns = static_cast<long>(1000.0 * env_num("MIXGAIL_SPIN_US", 0.0));
     g_cfg.offtrack_margin = env_num("MIXGAIL_OFFTRACK_MARGIN", g_cfg.offtrack_margin);
     g_cfg.stall_speed_kmh = env_num("MIXGAIL_STALL_SPEED", g_cfg.stall_speed_kmh);
     g_cfg.stall_steps = static_cast<int>(env_num("MIXGAIL_STALL_STEPS", g_cfg.stall_steps));

@@ -129,7 +129,9 @@ class TorcsEnv(gym.Env):
     ``end_on_wall``, ``stall_speed``, ``stall_steps``, ``backward_steps``,
     ``backward_distance``. Env arguments: ``max_episode_steps`` (an internal time limit),
     ``cpu`` (pin TORCS to this CPU), ``launch_timeout`` (10 s), ``step_timeout`` (30 s),
-    ``controller_timeout`` (the robot quits after this long without a command, 3600 s).
+    ``controller_timeout`` (the robot quits after this long without a command, 3600 s),
+    ``spin_us`` (the robot polls this long for the next command before it blocks: 0, best
+    when TORCS and the controller share a CPU; see ``TorcsProcess``).
 
     ## Version History
     * v0: initial version.
@@ -140,7 +142,7 @@ class TorcsEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, max_episode_steps: int | None = None,
                  cpu: int | None = None, launch_timeout: float = 10.0,
                  step_timeout: float = 30.0, controller_timeout: float = 3600.0,
-                 track_dump: str | None = None, **config: Any):
+                 track_dump: str | None = None, spin_us: float = 0.0, **config: Any):
         if render_mode is not None:
             raise MixgailError("Torcs-v0 runs TORCS without graphics: render_mode must be None")
         if max_episode_steps is not None and (not isinstance(max_episode_steps, int)
@@ -154,7 +156,8 @@ class TorcsEnv(gym.Env):
         self.action_space = action_space()
         self.worker = TorcsWorker(find_torcs(), self.config, category, cpu=cpu,
                                   launch_timeout=launch_timeout, step_timeout=step_timeout,
-                                  controller_timeout=controller_timeout, track_dump=track_dump)
+                                  controller_timeout=controller_timeout, track_dump=track_dump,
+                                  spin_us=spin_us)
         self._steps = 0
         self._started = False
 

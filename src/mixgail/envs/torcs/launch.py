@@ -21,6 +21,7 @@ reaps it, so no zombie or orphan is left behind.
 
 from __future__ import annotations
 
+import math
 import os
 import select
 import shutil
@@ -107,12 +108,17 @@ class TorcsProcess:
         controller_timeout: the robot exits after this many seconds without a command
             (0: never; it still exits at once when this process dies or closes the socket).
         track_dump: ask the robot to write the track's segment table to this file.
+        spin_us: after each reply the robot polls for the next command for this many
+            microseconds (yielding its CPU between polls) before it blocks. Worth it when the
+            controller runs on another CPU: a blocked robot is woken by an inter-processor
+            interrupt, which under a hypervisor costs more than a simulation step. 0 (the
+            default): block at once, best when robot and controller share a CPU.
     """
 
     def __init__(self, paths: TorcsPaths, config: TorcsConfig, category: str,
                  cpu: int | None = None, launch_timeout: float = 10.0,
                  step_timeout: float = 30.0, controller_timeout: float = 3600.0,
-                 track_dump: str | None = None):
+                 track_dump: str | None = None, spin_us: float = 0.0):
         self.paths = paths
         self.config = config
         self.category = category
@@ -121,6 +127,9 @@ class TorcsProcess:
         self.step_timeout = float(step_timeout)
         self.controller_timeout = float(controller_timeout)
         self.track_dump = track_dump
+        if not (math.isfinite(spin_us) and spin_us >= 0):
+            raise ValueError(f"spin_us must be a number >= 0, got {spin_us!r}")
+        self.spin_us = float(spin_us)
         root = _work_root()
         _sweep_stale(root)
         self.folder = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root)
@@ -155,6 +164,7 @@ class TorcsProcess:
         env["MIXGAIL_FD"] = str(fd)
         env["MIXGAIL_PARENT_PID"] = str(os.getpid())
         env["MIXGAIL_TIMEOUT"] = repr(self.controller_timeout)
+        env["MIXGAIL_SPIN_US"] = repr(self.spin_us)
         if self.track_dump:
             env["MIXGAIL_TRACK_DUMP"] = self.track_dump
         return env

@@ -78,6 +78,11 @@ class TorcsVectorEnv(VectorEnv):
         render_mode: must be None (TORCS runs without graphics).
         launch_timeout, step_timeout, controller_timeout: see
             :class:`~mixgail.envs.torcs.launch.TorcsProcess`.
+        spin_us: how long each robot polls for its next command before it blocks (see
+            :class:`~mixgail.envs.torcs.launch.TorcsProcess`). The default, 100 us, covers
+            the controller's work between steps at small B: the robots on other CPUs than
+            the controller then need no cross-CPU wake-up (measured on 2 cores, B=2:
+            about 2x the steps/s of blocking at once; bench/torcs_speed.py).
         **config: the fields of :class:`~mixgail.envs.torcs.config.TorcsConfig`.
     """
 
@@ -87,7 +92,7 @@ class TorcsVectorEnv(VectorEnv):
                  pin: bool = True, cpus: Sequence[int] | None = None,
                  render_mode: str | None = None, launch_timeout: float = 10.0,
                  step_timeout: float = 30.0, controller_timeout: float = 3600.0,
-                 **config: Any):
+                 spin_us: float = 100.0, **config: Any):
         if render_mode is not None:
             raise MixgailError("Torcs-v0 runs TORCS without graphics: render_mode must be None")
         cpus = list(cpus) if cpus is not None else default_cpus()
@@ -111,7 +116,7 @@ class TorcsVectorEnv(VectorEnv):
             TorcsWorker(paths, self.config, category,
                         cpu=(cpus[i % len(cpus)] if pin and cpus else None),
                         launch_timeout=launch_timeout, step_timeout=step_timeout,
-                        controller_timeout=controller_timeout)
+                        controller_timeout=controller_timeout, spin_us=spin_us)
             for i in range(num_envs)
         ]
         self._rngs: list[np.random.Generator] | None = None
@@ -154,6 +159,10 @@ class TorcsVectorEnv(VectorEnv):
         self._i_dist = idx["distance_raced"]
         self._i_speed = idx["speed_x"]
         self._length = hello.length
+        self._mask_keys = [f"_{k}" for k in (*INFO_RAW, "progress", "lap", "speed_kmh",
+                                             "wall_contact", "car_contact", "offtrack",
+                                             "collision", "collisions", "end",
+                                             "torcs_failure", CURVATURE_KEY)]
 
     @property
     def _raw(self) -> np.ndarray:
@@ -210,13 +219,14 @@ class TorcsVectorEnv(VectorEnv):
 
     def _info(self) -> dict[str, Any]:
         recs = self._recs
-        raw = recs["raw"].copy()  # one copy; the entries below are views of it
+        # One transposed copy: each raw value's (B,) column is then a contiguous row view.
+        raw_t = recs["raw"].T.copy()
         end, events = recs["end"].copy(), recs["events"]
-        info: dict[str, Any] = {name: raw[:, j] for name, j in self._info_idx}
+        info: dict[str, Any] = {name: raw_t[j] for name, j in self._info_idx}
         dist = info["distance_raced"]
         info["progress"] = dist / self._length
         info["lap"] = (np.maximum(dist, 0.0) // self._length).astype(np.int64)
-        info["speed_kmh"] = raw[:, self._i_speed] * 3.6
+        info["speed_kmh"] = raw_t[self._i_speed] * 3.6
         info["gear"] = info["gear"].astype(np.int64)
         info["seg_id"] = info["seg_id"].astype(np.int64)
         info["wall_contact"] = (events & P.EV_WALL) != 0
@@ -226,10 +236,9 @@ class TorcsVectorEnv(VectorEnv):
         info["collisions"] = self._collisions.copy()
         info["end"] = end
         info["torcs_failure"] = self._failed.copy()
-        info[CURVATURE_KEY] = raw[:, self._curv]
-        ones = self._ones  # every sub-env has every key (shared, read-only mask)
-        for k in list(info):
-            info[f"_{k}"] = ones
+        info[CURVATURE_KEY] = raw_t[self._curv].T
+        # Every sub-env has every key: one shared, read-only mask per key.
+        info.update(dict.fromkeys(self._mask_keys, self._ones))
         return info
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,

@@ -54,7 +54,7 @@ class TorcsWorker:
         config: the env parameters.
         category: the track's category folder.
         cpu: CPU to pin the process to (None: no pinning).
-        launch_timeout, step_timeout, controller_timeout: see
+        launch_timeout, step_timeout, controller_timeout, spin_us: see
             :class:`~mixgail.envs.torcs.launch.TorcsProcess`.
         launch_attempts: launches tried before a launch error is raised.
         track_dump: ask the robot to write the track's segment table here.
@@ -63,11 +63,13 @@ class TorcsWorker:
     def __init__(self, paths: TorcsPaths, config: TorcsConfig, category: str,
                  cpu: int | None = None, launch_timeout: float = 10.0,
                  step_timeout: float = 30.0, controller_timeout: float = 3600.0,
-                 launch_attempts: int = 3, track_dump: str | None = None):
+                 launch_attempts: int = 3, track_dump: str | None = None,
+                 spin_us: float = 0.0):
         self.config = config
         self.process = TorcsProcess(paths, config, category, cpu=cpu,
                                     launch_timeout=launch_timeout, step_timeout=step_timeout,
-                                    controller_timeout=controller_timeout, track_dump=track_dump)
+                                    controller_timeout=controller_timeout, track_dump=track_dump,
+                                    spin_us=spin_us)
         self.launch_attempts = int(launch_attempts)
         self.hello: P.Hello | None = None
         self.failures = 0
