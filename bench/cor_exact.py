@@ -8,10 +8,12 @@ the fused kernel's query group (queries per demo-state load) swept, the earlier 
 implementation (the last committed constraint.py without the fused kernel) as the baseline, and the FMA
 ceiling of this machine for the same work:
 
-    ceiling q/s = cores x 16 float32 FMA lanes x clock / ((k + 1) x 50k)
+    ceiling q/s = measured SGEMM multiply-adds/s / ((k + 1) x 50k)
 
 (k = rank of the centred states, k + 1 multiply-adds per pair; the division and the sum
-come on top, so the ceiling is optimistic).
+come on top, so the ceiling is optimistic). The SGEMM rate is torch.mm (MKL) on 2048 x 2048
+float32 matrices with 1 and 2 threads: the most multiply-adds per second this CPU is seen to
+sustain. The clock in /proc/cpuinfo (2.6 GHz here) understates it: the cores boost.
 
     python bench/cor_exact.py      # ~3 min; writes bench/results/cor_exact.json
 """
@@ -47,6 +49,19 @@ def clock_ghz() -> float:
     except OSError:
         pass
     return float("nan")
+
+
+def sgemm_fma_per_s(threads: int, n: int = 2048, repeats: int = 8) -> float:
+    """Multiply-adds/s of torch.mm on (n, n) float32 matrices (best of ``repeats``)."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    torch.mm(a, b)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        torch.mm(a, b)
+        best = min(best, time.perf_counter() - t0)
+    return n**3 / best
 
 
 def rate(fn, queries: np.ndarray, threads: int, repeats: int = 2) -> dict[str, float]:
@@ -98,6 +113,8 @@ def main() -> None:
     args = parser.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     baseline = baseline_version()
+    sgemm = {str(t): sgemm_fma_per_s(t) for t in (1, 2)}
+    print(f"SGEMM: {sgemm['1'] / 1e9:.1f} GFMA/s on 1 thread, {sgemm['2'] / 1e9:.1f} on 2", flush=True)
     rows = []
     for env_id in args.envs.split(","):
         pools = load_pools(env_id, args.cache, args.queries)
@@ -133,12 +150,13 @@ def main() -> None:
             constraint._QUERY_GROUP = original
             constraint._fused_alpha1_kernel.cache_clear()
         row["query_group_sweep_qps_cpu_1thread"] = sweep
-        ghz = clock_ghz()
-        row["fma_ceiling_qps_2cores"] = 2 * 16 * ghz * 1e9 / ((rank + 1) * args.size)
-        row["clock_ghz"] = ghz
+        pairs = (rank + 1) * args.size  # multiply-adds per query
+        row["sgemm_ceiling_qps"] = {t: f / pairs for t, f in sgemm.items()}
+        row["fused_fma_per_s_threads1"] = row["fused_threads1"]["qps_wall"] * pairs
+        row["clock_ghz_cpuinfo"] = clock_ghz()
         print(json.dumps(row), flush=True)
         rows.append(row)
-    result = {"target_qps": 100_000, "cpu": os.cpu_count(), "load_avg_at_end": os.getloadavg(), "rows": rows,
+    result = {"target_qps": 100_000, "cpu": os.cpu_count(), "sgemm_fma_per_s": sgemm, "load_avg_at_end": os.getloadavg(), "rows": rows,
               "note": "taken on a shared 2-core machine under contention; qps_cpu = queries per CPU-second "
                       "of the process x threads"}
     args.out.parent.mkdir(parents=True, exist_ok=True)

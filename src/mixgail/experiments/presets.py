@@ -44,7 +44,10 @@ DEFAULT_TRAIN = {
     # RC car: short episodes, a few thousand demo pairs.
     "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 4_096, "eval_episodes": 5},
     "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 2},
-    "mixgail/Torcs-v0": {"num_envs": 2, "rollout_steps": 1024, "eval_every": 40_960, "eval_episodes": 2},
+    # TORCS: 8 simulator processes per run (4 per core here). One Python controller steps them
+    # all, and its per-step cost (policy, bookkeeping) is paid once per batch: 8 envs gave
+    # 2x the training env steps/s of 2 (3.7k -> 7.6k, MixGAIL, 2,048 steps per iteration).
+    "mixgail/Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 2},
 }
 """Training defaults per env, merged under each method's own overrides."""
 

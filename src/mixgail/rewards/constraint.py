@@ -40,10 +40,9 @@ Methods:
     float64: 2e-7). Nothing of size (queries x demo states) is written to memory. Other
     alphas, and ``dtype=float64``, use (query chunk x demo chunk) tiles: one GEMM gives
     ``1 + d^2 / a`` directly (augmented operands), then a streaming log-sum-exp; memory stays
-    under ``max_tile_elements``. The fused kernel is bound by the FMA rate: on the 2-core
-    AVX-512 EPYC (16 float32 FMA lanes per core per cycle, 2.6 GHz), 50k demo states cap
-    near 59k queries/s at rank 27 and 79k at rank 20, below issue 4's 100k target;
-    docs/cor.md has the measured figures.
+    under ``max_tile_elements``. The fused kernel is bound by the FMA rate: it runs at 93% of
+    torch's SGEMM rate on this 2-core EPYC, which caps 50k demo states at 69k queries/s at
+    rank 27 and 93k at rank 20, below issue 4's 100k target; docs/cor.md has the figures.
 ``"knn"`` (kernel-ratio only)
     Sub-linear in the set size: :mod:`mixgail.rewards.cor_knn` (faiss k-means clusters; exact
     kernel terms over the states of the clusters nearest each query, which hold its nearest
