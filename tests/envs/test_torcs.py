@@ -92,13 +92,14 @@ def test_unknown_track_and_car_list_installed():
 
 
 def test_hello_parsing_and_version_guard():
-    text = ("mixgail-bridge 1\ntrack t\nlength 100.5\nwidth 12\nnseg 3\nobs 29\n"
+    v = P.PROTOCOL_VERSION
+    text = (f"mixgail-bridge {v}\ntrack t\nlength 100.5\nwidth 12\nnseg 3\nobs 29\n"
             "raw x y reward\nend\n").encode()
     h = P.parse_hello(text)
     assert h.track == "t" and h.length == 100.5 and h.raw_names == ("x", "y", "reward")
     assert h.reply_size == P.RAW_OFFSET + 3 * 8
-    with pytest.raises(ValueError, match="protocol 2"):
-        P.parse_hello(text.replace(b"bridge 1", b"bridge 2"))
+    with pytest.raises(ValueError, match=f"protocol {v + 1}"):
+        P.parse_hello(text.replace(f"bridge {v}".encode(), f"bridge {v + 1}".encode()))
 
 
 def test_command_layout():
@@ -401,10 +402,12 @@ def test_range_finders_on_every_installed_track():
 
 
 @needs_torcs
-def test_scripted_driver_laps_from_the_sensors():
+@pytest.mark.parametrize("track", ["g-track-1", "dirt-3"])
+def test_scripted_driver_laps_from_the_sensors(track):
+    """Asphalt, and a dirt track that the driver only laps by planning with its friction."""
     from mixgail.envs.scripted import make_scripted_driver
 
-    env = gym.make(ID, max_laps=1)
+    env = gym.make(ID, track=track, max_laps=1)
     try:
         driver = make_scripted_driver(env)
         obs, info = env.reset(seed=0)
@@ -416,6 +419,20 @@ def test_scripted_driver_laps_from_the_sensors():
         env.close()
     assert te and info["end"] == P.END_FINISHED and info["collisions"] == 0
     assert info["lap"] == 1
+
+
+@needs_torcs
+def test_friction_ahead_reports_the_surface():
+    """surfaces.xml: g-track-1 is asphalt (1.15-1.2), dirt-1 is dirt (0.9)."""
+    for track, lo, hi in (("g-track-1", 1.15, 1.2), ("dirt-1", 0.9, 0.9)):
+        env = _env(track=track)
+        try:
+            env.reset(seed=0)
+            seen = [env.step(np.array([0.0, 0.5, 0.0], np.float32))[4]["friction_ahead"]
+                    for _ in range(100)]
+        finally:
+            env.close()
+        assert lo - 1e-6 <= min(seen) and max(seen) <= hi + 1e-6
 
 
 @needs_torcs

@@ -47,7 +47,7 @@
 
 namespace {
 
-constexpr int32_t kProtocolVersion = 1;
+constexpr int32_t kProtocolVersion = 2;
 constexpr const char* kModuleName = "mixgail";
 
 // ------------------------------------------------------------------ protocol
@@ -81,7 +81,7 @@ enum Raw {
     R_TRACK_WIDTH, R_TRACK_POS, R_DIST_FROM_START, R_DISTANCE_RACED, R_REWARD, R_RPM, R_GEAR,
     R_DAMAGE, R_FUEL, R_CUR_LAP_TIME, R_LAST_LAP_TIME, R_BEST_LAP_TIME, R_TORCS_LAPS,
     R_SIM_TIME, R_SEG_ID, R_STEER_APPLIED, R_THROTTLE_APPLIED, R_BRAKE_APPLIED,
-    R_STEER_LOCK, R_WHEELBASE, R_WHEEL_RADIUS,
+    R_STEER_LOCK, R_WHEELBASE, R_WHEEL_RADIUS, R_FRICTION_AHEAD,
     R_CURV0,  // R_CURV0 + k: signed track curvature (1/m, + left) k * kCurvStep m ahead
     kCurvSamples = 20,
     R_COUNT = R_CURV0 + kCurvSamples,
@@ -92,7 +92,7 @@ const char* const kRawNames[] = {
     "track_width", "track_pos", "dist_from_start", "distance_raced", "reward", "rpm", "gear",
     "damage", "fuel", "cur_lap_time", "last_lap_time", "best_lap_time", "torcs_laps",
     "sim_time", "seg_id", "steer_applied", "throttle_applied", "brake_applied",
-    "steer_lock", "wheelbase", "wheel_radius",
+    "steer_lock", "wheelbase", "wheel_radius", "friction_ahead",
 };
 static_assert(sizeof(kRawNames) / sizeof(kRawNames[0]) == R_CURV0, "one name per raw value");
 
@@ -584,6 +584,7 @@ void observe(tCarElt* car, tSituation* s, Reply& r, bool first) {
         double left = (cs->type == TR_STR ? cs->length : cs->radius * cs->arc) -
                       (cs->type == TR_STR ? p.toStart : p.toStart * cs->radius);
         double ahead = 0.0;
+        double friction = seg->surface ? static_cast<double>(seg->surface->kFriction) : INFINITY;
         for (int k = 0; k < kCurvSamples; ++k) {
             double target = k * kCurvStep;
             while (ahead + left < target) {
@@ -592,7 +593,11 @@ void observe(tCarElt* car, tSituation* s, Reply& r, bool first) {
                 left = cs->type == TR_STR ? cs->length : cs->radius * cs->arc;
             }
             w[R_CURV0 + k] = g_segs[cs->id].curvature;
+            // The road's friction coefficient (surfaces.xml: asphalt 1.2-1.4, dirt and
+            // sand 0.6-0.9), the lowest over the stretch the curvature samples cover.
+            if (cs->surface) friction = std::min(friction, static_cast<double>(cs->surface->kFriction));
         }
+        w[R_FRICTION_AHEAD] = std::isfinite(friction) ? friction : 1.0;
     }
 
     // Events and episode rules.

@@ -13,7 +13,10 @@ forward speed, the lateral offset, the track curvature every 10 m ahead of the c
 * **Target speed**: for every curvature sample ``k_j`` at ``d_j`` m ahead, the cornering
   limit ``sqrt(grip * g / |k_j|)`` and the speed from which the car can still brake to it at
   ``brake_decel``; the minimum over the samples, times ``speed_scale`` (> 1 enters the corners
-  too fast: material for negative demonstrations).
+  too fast: material for negative demonstrations). ``grip`` and ``brake_decel`` are what the
+  car can do on asphalt (TORCS friction coefficient ``ASPHALT_FRICTION`` = 1.2); on a
+  looser surface ahead (the robot's ``friction_ahead``: dirt and sand 0.6-0.9) both scale
+  down with the friction.
 * **Pedals**: proportional throttle and brake on the speed error, with traction control (less
   throttle while the driven wheels spin faster than the car moves).
 * ``noise``: Gaussian noise of that standard deviation on the three commands.
@@ -32,6 +35,9 @@ from mixgail.errors import MixgailError
 __all__ = ["TorcsScriptedDriver"]
 
 _G = 9.81
+ASPHALT_FRICTION = 1.2
+"""The friction coefficient of TORCS's asphalt surfaces (data/tracks/surfaces.xml), on which
+``grip`` and ``brake_decel`` hold unscaled."""
 
 
 class _Sources:
@@ -82,8 +88,9 @@ class TorcsScriptedDriver:
         noise: standard deviation of the Gaussian noise added to each command.
         speed_scale: multiplier of the target speed (> 1: too fast into corners).
         seed: seed of the noise generator.
-        grip: lateral acceleration the driver plans with, in g.
-        brake_decel: deceleration the driver plans with, m/s^2.
+        grip: lateral acceleration the driver plans with on asphalt, in g.
+        brake_decel: deceleration the driver plans with on asphalt, m/s^2 (both scale with
+            the friction ahead on looser surfaces).
         lookahead_time, lookahead_min: pure-pursuit look-ahead ``max(min, time * v)`` m.
         v_max: cap on the target speed, m/s.
 
@@ -148,11 +155,13 @@ class TorcsScriptedDriver:
         curvature = 2.0 * np.sin(bearing) / look
         delta = np.arctan(wheelbase * curvature)
         steer = delta / lock
-        # --- speed: the slowest corner ahead, braking distance included.
+        # --- speed: the slowest corner ahead, braking distance included, on the loosest
+        # surface ahead (friction below asphalt's scales grip and braking alike).
+        surface = np.clip(raw[:, idx["friction_ahead"]] / ASPHALT_FRICTION, 0.05, 1.0)[:, None]
         k_abs = np.maximum(np.abs(kappa), 1e-6)
-        v_corner = np.minimum(np.sqrt(self.grip * _G / k_abs), self.v_max)
+        v_corner = np.minimum(np.sqrt(surface * self.grip * _G / k_abs), self.v_max)
         reach = np.maximum(self._curv_d[None, :] - 0.5 * np.abs(v[:, None]) * 0.2, 0.0)
-        v_allowed = np.sqrt(v_corner ** 2 + 2.0 * self.brake_decel * reach).min(axis=1)
+        v_allowed = np.sqrt(v_corner ** 2 + 2.0 * surface * self.brake_decel * reach).min(axis=1)
         target = self.speed_scale * np.minimum(v_allowed, self.v_max)
         err = target - v
         throttle = np.clip(0.25 * err + 0.2, 0.0, 1.0) * (err > -1.0)

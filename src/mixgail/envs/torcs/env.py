@@ -112,7 +112,9 @@ class TorcsEnv(gym.Env):
     TORCS's raw SI values: ``x, y, z`` (m), ``yaw``, ``angle`` (rad), ``speed_x, speed_y,
     speed_z`` (m/s), ``yaw_rate`` (rad/s), ``to_middle`` (m, + left), ``track_width``,
     ``track_pos``, ``dist_from_start`` (m), ``rpm``, ``gear``, ``damage``, ``fuel`` (l), lap
-    times ``cur_lap_time, last_lap_time, best_lap_time`` (s), ``sim_time`` (s); episode facts:
+    times ``cur_lap_time, last_lap_time, best_lap_time`` (s), ``sim_time`` (s),
+    ``friction_ahead`` (the road's lowest friction coefficient over the next 190 m: asphalt
+    1.2-1.4, dirt 0.6-0.9); episode facts:
     ``distance_raced`` (m), ``progress`` (laps' fraction), ``lap`` (completed laps' distance),
     ``speed_kmh``; collision bits of this step ``wall_contact``, ``car_contact``, ``offtrack``;
     ``collision`` (the episode ended at a wall or off the track), ``collisions`` (wall

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 OP_STEP, OP_RESET, OP_QUIT = 1, 2, 3
 KIND_STEP, KIND_FIRST = 1, 2

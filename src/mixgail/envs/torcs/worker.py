@@ -25,6 +25,7 @@ INFO_RAW = (
     "x", "y", "z", "yaw", "speed_x", "speed_y", "speed_z", "yaw_rate", "angle", "to_middle",
     "track_width", "track_pos", "dist_from_start", "distance_raced", "rpm", "gear", "damage",
     "fuel", "cur_lap_time", "last_lap_time", "best_lap_time", "sim_time", "seg_id",
+    "friction_ahead",
 )
 """Raw SI values of the robot copied into ``info`` under the same names (m, rad, m/s, s, ...)."""
 CURVATURE_KEY = "curvature_ahead"
