@@ -132,7 +132,11 @@ def main() -> None:
         ref = ConstraintReward(expert, negative, dtype=torch.float64)(queries[:n_ref])
         err = np.abs(cor(queries[:n_ref]) - ref)
         row["float32_vs_float64"] = {"mean": float(err.mean()), "max": float(err.max()), "queries": n_ref}
-        # The tiled GEMM path of this module (what alpha != 1 uses), for comparison.
+        # Other alphas: fused when alpha + 1 is an integer <= 16 (products of 1 / u and a
+        # square root), else the tiled GEMM path of this module.
+        for alpha in (2.0, 3.0, 9.0):
+            row[f"fused_alpha{alpha:g}_threads2"] = rate(ConstraintReward(expert, negative, alpha=alpha),
+                                                         queries, 2, repeats=1)
         tiled = ConstraintReward(expert, negative, alpha=1.0 + 1e-12)
         row["tiled_alpha_not_1_threads2"] = rate(tiled, queries[:2000], 2, repeats=1)
         if baseline is not None:
@@ -144,11 +148,11 @@ def main() -> None:
         try:
             for group in (2, 3, 4):
                 constraint._QUERY_GROUP = group
-                constraint._fused_alpha1_kernel.cache_clear()
+                constraint._fused_kernel.cache_clear()
                 sweep[str(group)] = rate(cor, queries[:4000], 1)["qps_cpu"]
         finally:
             constraint._QUERY_GROUP = original
-            constraint._fused_alpha1_kernel.cache_clear()
+            constraint._fused_kernel.cache_clear()
         row["query_group_sweep_qps_cpu_1thread"] = sweep
         pairs = (rank + 1) * args.size  # multiply-adds per query
         row["sgemm_ceiling_qps"] = {t: f / pairs for t, f in sgemm.items()}

@@ -11,8 +11,10 @@ from mixgail.errors import MixgailError
 from mixgail.rewards.constraint import (
     FORMS,
     ConstraintReward,
+    FUSED_MAX_TWICE_POWER,
     compile_kernel,
     constraint_reward,
+    fused_twice_power,
 )
 
 
@@ -175,6 +177,32 @@ def test_fused_kernel_matches_the_tiled_float64_path() -> None:
     np.testing.assert_allclose(fused, tiled, atol=2e-7)
     for batch in (1, 2, 4):  # short query groups repeat a row internally; only real rows count
         np.testing.assert_allclose(ConstraintReward(expert, negative)(queries[:batch]), fused[:batch], atol=1e-7)
+
+
+def test_fused_kernel_powers() -> None:
+    assert fused_twice_power(1.0) == 2 and fused_twice_power(2.0) == 3 and fused_twice_power(15.0) == 16
+    for alpha in (0.5, 2.5, 1.0 + 1e-12, float(FUSED_MAX_TWICE_POWER), 100.0):
+        assert fused_twice_power(alpha) is None  # the tiled path
+
+
+@pytest.mark.parametrize("alpha", [2.0, 3.0, 4.0, 9.0, 15.0])
+def test_fused_kernel_at_other_alphas_matches_float64(alpha: float) -> None:
+    expert, negative = _sets(dim=5)
+    queries = np.random.default_rng(6).normal(size=(301, 5)) * 3
+    got = ConstraintReward(expert, negative, alpha=alpha)(queries)
+    np.testing.assert_allclose(got, _float64_reference(queries, expert, negative, alpha), atol=5e-7)
+
+
+def test_fused_kernel_hands_subnormal_queries_to_the_tiled_path() -> None:
+    # alpha 15 (p = 8) and queries ~300 std away: (a + d^2)^-8 ~ 1e-40, below float32's normal
+    # range, so the fused sums are not trusted; near queries in the same batch stay fused.
+    expert, negative = _sets(dim=5)
+    queries = np.concatenate([np.full((2, 5), 600.0), expert[:3] + 0.1])
+    queries[1] *= -1.0
+    got = ConstraintReward(expert, negative, alpha=15.0)(queries)
+    ref = ConstraintReward(expert, negative, alpha=15.0, dtype=torch.float64)(queries)
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    assert np.all((got > 0) & (got < 1))
 
 
 def test_state_dict_round_trip_is_bit_exact() -> None:

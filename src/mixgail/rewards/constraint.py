@@ -30,16 +30,19 @@ Methods:
 
 ``"exact"``
     Every demonstration state contributes; the only error is floating point. For
-    ``alpha = 1`` (the default) and float32 the kernel sums run in one fused numba kernel per
-    state dimension (:func:`fused_kernel_sums`): each set is centred and rotated onto its
+    ``alpha = 1`` (the default), any alpha with ``alpha + 1`` an integer up to 16 (2, 3, ...,
+    15), and float32, the kernel sums run in one fused numba kernel per state dimension and
+    kernel power (:func:`fused_kernel_sums`): each set is centred and rotated onto its
     principal directions, dropping those it has no extent along (Racing-v0: rank 27 of 29),
     so ``1 + ||x - y||^2 = (1 + ||x - c||^2) + ||z(y)||^2 - 2 z(x).z(y)`` costs k + 1
     multiply-adds per pair; three queries share each demo-state load, and
     ``1 / (1 + d^2)`` is summed in registers (it cannot underflow for any finite d), in
     float32 blocks of 4,096 pairs added into float64 (measured max |CoR error| against
-    float64: 2e-7). Nothing of size (queries x demo states) is written to memory. Other
-    alphas, and ``dtype=float64``, use (query chunk x demo chunk) tiles: one GEMM gives
-    ``1 + d^2 / a`` directly (augmented operands), then a streaming log-sum-exp; memory stays
+    float64: 2e-7). Nothing of size (queries x demo states) is written to memory. For the
+    other fused alphas the term ``(a + d^2)^-p`` is a product of reciprocals and at most one
+    square root, and queries whose terms would be subnormal go to the tiled path. The
+    remaining alphas, and ``dtype=float64``, use (query chunk x demo chunk) tiles: one GEMM
+    gives ``1 + d^2 / a`` directly (augmented operands), then a streaming log-sum-exp; memory stays
     under ``max_tile_elements``. The fused kernel is bound by the FMA rate: it runs at 93% of
     torch's SGEMM rate on this 2-core EPYC, which caps 50k demo states at 69k queries/s at
     rank 27 and 93k at rank 20, below issue 4's 100k target; docs/cor.md has the figures.
@@ -181,9 +184,38 @@ def compile_kernel(name: str, source: str, entry: str) -> Callable[..., Any]:
         return namespace[entry]
 
 
+FUSED_MAX_TWICE_POWER = 16
+"""The fused kernel handles ``alpha = 2p - 1`` with ``2p`` an integer up to this (alpha 1, 2,
+3, ..., 15): the kernel term ``u^-p`` is then products of ``1 / u`` and at most one square
+root, which vectorise. Other alphas take the tiled path (a per-element ``pow``)."""
+FUSED_MIN_SUM = 1e-25
+"""Queries whose fused sum of ``(a + d^2)^-p`` falls below this are recomputed on the tiled
+path: their float32 terms may have reached the subnormal range (only sharp kernels, far
+from all data), where they lose digits."""
+
+
+def fused_twice_power(alpha: float) -> int | None:
+    """``2p = alpha + 1`` when the fused kernel computes this alpha (see
+    :data:`FUSED_MAX_TWICE_POWER`), else None."""
+    twice = alpha + 1.0
+    n = round(twice)
+    return n if n == twice and 2 <= n <= FUSED_MAX_TWICE_POWER else None
+
+
+def _kernel_term_source(k: int, twice_power: int, u: str) -> list[str]:
+    """Lines adding ``u^-p`` (p = twice_power / 2) to ``s{k}`` (16 spaces indented)."""
+    pad = " " * 16
+    if twice_power == 2:  # alpha = 1: one reciprocal, the hot default
+        return [f"{pad}s{k} += np.float32(1.0) / ({u})"]
+    whole, half = divmod(twice_power, 2)
+    factors = [f"w{k}"] * whole + ([f"math.sqrt(w{k})"] if half else [])
+    return [f"{pad}w{k} = np.float32(1.0) / ({u})", f"{pad}s{k} += {' * '.join(factors)}"]
+
+
 @functools.cache
-def _fused_alpha1_kernel(dim: int) -> Callable[..., None]:
-    """The fused exact kernel of :func:`fused_kernel_sums` for one state dimension."""
+def _fused_kernel(dim: int, twice_power: int = 2) -> Callable[..., None]:
+    """The fused exact kernel of :func:`fused_kernel_sums` for one state dimension and one
+    kernel power ``p = twice_power / 2`` (``sum_j (cq_i + ||z_j||^2 - 2 z_i.z_j)^-p``)."""
     g = _QUERY_GROUP
     lines = [
         f"@nb.njit(fastmath={FASTMATH_SOURCE}, parallel=True, nogil=True, cache=True)",
@@ -206,12 +238,13 @@ def _fused_alpha1_kernel(dim: int) -> Callable[..., None]:
     # which otherwise stops the loop vectorising well (measured 4x slower).
     lines += ["            for j in range(np.uint64(j0), np.uint64(j1)):", "                n = ysq[j]"]
     for k in range(g):
-        lines.append(f"                s{k} += np.float32(1.0) / (c{k} + n + {unrolled_dot_source(dim, f'x{k}', 'yt', 'j')})")
+        lines += _kernel_term_source(k, twice_power, f"c{k} + n + {unrolled_dot_source(dim, f'x{k}', 'yt', 'j')}")
     lines += [f"            t{k} += s{k}" for k in range(g)]
     for k in range(g):
         lines.append(f"        if {g} * grp + {k} < num_q:")
         lines.append(f"            out[q{k}] += t{k}")
-    return compile_kernel(f"cor_exact_d{dim}", "\n".join(lines) + "\n", "fused_sum")
+    name = f"cor_exact_d{dim}" if twice_power == 2 else f"cor_exact_d{dim}_p{twice_power}"
+    return compile_kernel(name, "\n".join(lines) + "\n", "fused_sum")
 
 
 def run_on_torch_threads(kernel: Callable[..., Any], *args: Any) -> None:
@@ -297,25 +330,38 @@ class FusedLayout:
                    np.einsum("ij,ij->i", z, z).astype(np.float32))
 
 
-def fused_kernel_sums(x: np.ndarray, layout: FusedLayout) -> np.ndarray:
-    """``sum_j 1 / (1 + ||x_i - y_j||^2)`` for each query (the alpha = 1 kernel), fused.
+def fused_kernel_sums(x: np.ndarray, layout: FusedLayout, alpha: float = 1.0) -> np.ndarray:
+    """``sum_j K_a(x_i, y_j)`` for each query, fused (``alpha`` as :func:`fused_twice_power`
+    accepts; alpha = 1: ``sum_j 1 / (1 + ||x_i - y_j||^2)``).
+
+    ``K_a = (1 + d^2 / a)^-p = a^p (a + d^2)^-p``: the kernel sums ``(a + d^2)^-p``, the
+    factor ``a^p`` is applied once per query in float64.
 
     Args:
         x: ``(Q, D)`` queries (standardised).
         layout: the demo set (:class:`FusedLayout`).
+        alpha: the kernel's sharpness a.
 
     Returns:
-        ``(Q,)`` float64 sums.
+        ``(Q,)`` float64 sums; NaN where the float32 terms were too small to trust
+        (:data:`FUSED_MIN_SUM`): recompute those queries another way.
     """
+    twice_power = fused_twice_power(alpha)
+    if twice_power is None:
+        raise ValueError(f"the fused kernel does not handle alpha = {alpha!r} (2p = alpha + 1 must be an "
+                         f"integer in [2, {FUSED_MAX_TWICE_POWER}])")
     out = np.zeros(x.shape[0], np.float64)
     if x.shape[0] == 0:
         return out
     xc = np.asarray(x, dtype=np.float64) - layout.center
     z = layout.project(xc)
-    cq = (1.0 + np.einsum("ij,ij->i", xc, xc)).astype(np.float32)
-    kernel = _fused_alpha1_kernel(z.shape[1])
+    cq = (alpha + np.einsum("ij,ij->i", xc, xc)).astype(np.float32)
+    kernel = _fused_kernel(z.shape[1], twice_power)
     run_on_torch_threads(kernel, z, cq, layout.points_t, layout.sq_norms, out)
-    return out
+    if twice_power == 2:
+        return out  # 1 / (1 + d^2) is never small enough to lose digits
+    out[~(out >= FUSED_MIN_SUM)] = np.nan
+    return out * alpha ** (twice_power / 2.0)
 
 
 class _DemoSet:
@@ -559,9 +605,13 @@ class ConstraintReward:
         if self._knn is not None:
             log_sum = self._knn[name].log_kernel_sums(x.to(torch.float32).numpy(), self.alpha, self.knn_probe)
             return torch.from_numpy(log_sum) - math.log(len(demos))
-        if self.alpha == 1.0 and self.dtype == torch.float32:
-            sums = fused_kernel_sums(x.numpy(), demos.fused_layout())
-            return torch.from_numpy(sums).log_() - math.log(len(demos))
+        if self.dtype == torch.float32 and fused_twice_power(self.alpha) is not None:
+            sums = fused_kernel_sums(x.numpy(), demos.fused_layout(), self.alpha)
+            out = torch.from_numpy(sums).log_() - math.log(len(demos))
+            redo = torch.isnan(out)
+            if redo.any():  # terms in float32's subnormal range: the tiled path, in log space
+                out[redo] = self._log_mean_kernel_tiled(x[redo], demos)
+            return out
         return self._log_mean_kernel_tiled(x, demos)
 
     def _log_mean_kernel_tiled(self, x: torch.Tensor, demos: _DemoSet) -> torch.Tensor:
