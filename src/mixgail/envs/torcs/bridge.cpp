@@ -705,6 +705,14 @@ void rb_new_race(int, tCarElt* car, tSituation*) {
     }
 }
 
+bool reply_finite(const Reply& r) {
+    for (float v : r.obs)
+        if (!std::isfinite(v)) return false;
+    for (double v : r.raw)
+        if (!std::isfinite(v)) return false;
+    return true;
+}
+
 void rb_drive(int, tCarElt* car, tSituation* s) {
     if (s->_raceState & RM_RACE_PRESTART) {
         // Standing on the grid: skip the rest of the engine's 2 s countdown.
@@ -719,7 +727,17 @@ void rb_drive(int, tCarElt* car, tSituation* s) {
     }
     Reply& r = g_ep.last;
     const bool first = !g_ep.first_sent;
+    const Reply before = r;
     observe(car, s, r, first);
+    if (!reply_finite(r) && !first) {
+        // The simulation blew up (NaN or inf in the car's state, seen once in ~20M steps):
+        // end the episode on the last finite values, as TORCS's own ends do (truncation).
+        const int32_t steps = r.steps;
+        r = before;
+        r.steps = steps;
+        r.end = END_TORCS;
+        r.events |= EV_TORCS_GONE;
+    }
     g_ep.first_sent = true;
     send_all(&r, sizeof(r));
     serve(car);
