@@ -129,3 +129,30 @@ def test_python_api_reads_like_the_paper(pendulum_expert, pendulum_negative) -> 
     assert run.policy.act(pendulum_expert.obs[:3], deterministic=True).shape == (3, 1)
     gail = mixgail.GAIL("Pendulum-v1", pendulum_expert, num_envs=2, rollout_steps=32, eval_every=64, eval_episodes=1)
     assert gail.config.algo == "gail" and gail.trainer.cor is None
+
+
+def test_cor_offset_shifts_the_cor_reward_term_only(tmp_path, pendulum_expert, pendulum_negative) -> None:
+    class Batch:  # what add_rewards needs of a RolloutBatch
+        def __init__(self) -> None:
+            self.terms: dict[str, np.ndarray] = {}
+
+        def add_reward(self, name: str, values: np.ndarray) -> None:
+            self.terms[name] = values
+
+    import torch
+
+    obs = torch.as_tensor(pendulum_expert.obs[:64], dtype=torch.float32)
+    actions = torch.as_tensor(pendulum_expert.actions[:64], dtype=torch.float32)
+    terms = []
+    for offset in (0.0, 0.5):
+        trainer = AdversarialTrainer(_config("mixgail", cor_offset=offset), pendulum_expert, pendulum_negative,
+                                     tmp_path / str(offset))
+        batch = Batch()
+        stats = trainer.add_rewards(batch, obs, actions)
+        terms.append((batch.terms, stats["reward/cor_mean"]))
+    (plain, cor_mean), (shifted, cor_mean_shifted) = terms
+    np.testing.assert_array_equal(shifted["gail"], plain["gail"])
+    np.testing.assert_allclose(shifted["cor"], plain["cor"] - 0.5, atol=1e-7)
+    assert cor_mean == cor_mean_shifted == pytest.approx(float(plain["cor"].mean()))  # CoR itself is logged
+    with pytest.raises(MixgailError, match="cor-offset"):
+        _config("mixgail", cor_offset=float("nan"))

@@ -192,17 +192,22 @@ def train(
     reward_form: str | None = typer.Option(None, "--reward-form", help="Policy reward from D: -logD | log(1-D) | logit."),
     cor_form: str | None = typer.Option(None, "--cor-form", help="CoR form: kernel-ratio | pairwise | nearest."),
     cor_method: str | None = typer.Option(None, "--cor-method", help="CoR computation method (exact, ...)."),
+    cor_offset: float | None = typer.Option(
+        None, "--cor-offset", help="Subtracted from CoR in the reward (0: paper; 0.5: no survival bonus)."
+    ),
     num_envs: int | None = typer.Option(None, "--num-envs", help="Parallel sub-envs of the batched env."),
     rollout_steps: int | None = typer.Option(None, "--rollout-steps", help="Steps per sub-env per iteration."),
     eval_every: int | None = typer.Option(None, "--eval-every", help="Evaluate every this many env steps."),
     eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
     threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
+    label: str | None = typer.Option(None, "--label", help="The method's name in `mixgail report` (default: the algo)."),
 ) -> None:
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
     extra = {
-        "reward_form": reward_form, "cor_form": cor_form, "cor_method": cor_method, "num_envs": num_envs,
+        "reward_form": reward_form, "cor_form": cor_form, "cor_method": cor_method,
+        "cor_offset": cor_offset, "num_envs": num_envs,
         "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
-        "torch_threads": threads,
+        "torch_threads": threads, "label": label,
     }  # fmt: skip
     run_training(
         TrainOptions(

@@ -310,9 +310,9 @@ class AdversarialTrainer:
         batch.add_reward("gail", r_gail)
         stats = {"reward/gail_mean": float(r_gail.mean()), "reward/cor_mean": math.nan, "eta": self.eta}
         if self.cor is not None:
-            r_cor = self.cor(obs.numpy()).astype(np.float32)
-            batch.add_reward("cor", r_cor)
-            stats["reward/cor_mean"] = float(r_cor.mean())
+            cor = self.cor(obs.numpy()).astype(np.float32)
+            batch.add_reward("cor", cor - np.float32(self.config.cor_offset))
+            stats["reward/cor_mean"] = float(cor.mean())
         return stats
 
     def update_eta(self) -> dict[str, float]:

@@ -47,6 +47,12 @@ class AdversarialConfig:
     """CoR form: kernel-ratio (default reconstruction) | pairwise | nearest."""
     cor_method: str = "exact"
     """How CoR is computed: exact | knn (sub-linear, max |error| 0.01) | auto (knn above 100k demo states)."""
+    cor_offset: float = 0.0
+    """Subtracted from CoR before it becomes the ``cor`` reward term. 0 (the paper) keeps the
+    term in (0, 1): every step survived pays, so where episodes end on a crash or a stall the
+    term also rewards staying alive (standing still, if nothing ends that sooner). 0.5 makes
+    it a bonus nearer the expert states and a penalty nearer the negative ones, so episode
+    length no longer pays by itself. ``reward/cor_mean`` logs CoR itself."""
     reward_form: str = "-logD"
     """Policy reward from D: -logD (paper) | log(1-D) | logit | env (the true reward instead
     of D's: a sanity check of the RL machinery, not imitation)."""
@@ -127,6 +133,8 @@ class AdversarialConfig:
             raise MixgailError(f"unknown CoR form {self.cor_form!r}; known: {', '.join(COR_FORMS)}")
         if self.cor_method not in COR_METHODS:
             raise MixgailError(f"unknown CoR method {self.cor_method!r}; known: {', '.join(COR_METHODS)}")
+        if not (isinstance(self.cor_offset, (int, float)) and math.isfinite(self.cor_offset)):
+            raise MixgailError(f"cor-offset must be a finite number, got {self.cor_offset!r}")
         if self.reward_form not in REWARD_FORMS:
             raise MixgailError(f"unknown reward form {self.reward_form!r}; known: {', '.join(REWARD_FORMS)}")
         positive = {
