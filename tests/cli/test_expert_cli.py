@@ -34,6 +34,8 @@ def test_bad_input_is_one_line_and_overwrites_nothing(tmp_path, capsys):
     assert "unknown env" in capsys.readouterr().err
     assert main(["expert", *SMALL, "--algo", "sac", "--out", str(fresh)]) == 1
     assert "unknown algo" in capsys.readouterr().err
+    assert main(["expert", *SMALL, "--gamma", "1.5", "--out", str(fresh)]) == 1
+    assert "gamma" in capsys.readouterr().err
     assert not fresh.exists()
 
 
@@ -43,3 +45,11 @@ def test_force_replaces_a_previous_run(tmp_path):
     assert main(["expert", *SMALL, "--out", str(out)]) == 1
     assert main(["expert", *SMALL, "--out", str(out), "--force", "--seed", "5"]) == 0
     assert '"seed": 5' in (out / "config.json").read_text()
+
+
+def test_gamma_overrides_the_env_preset(tmp_path):
+    import json
+
+    out = tmp_path / "run"
+    assert main(["expert", *SMALL, "--gamma", "0.97", "--out", str(out)]) == 0
+    assert json.loads((out / "config.json").read_text())["gamma"] == 0.97  # Pendulum's preset: 0.9

@@ -49,6 +49,7 @@ def expert(
         None, "--eval-every", help="Evaluate on the true reward every this many env steps (0: at the end only)."
     ),
     eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
+    gamma: float | None = typer.Option(None, "--gamma", help="Discount (default: the env preset)."),
     threads: int = typer.Option(1, "--threads", help="torch threads for this run."),
     force: bool = typer.Option(False, "--force", help="Replace an existing run directory."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its state.pt."),
@@ -70,6 +71,7 @@ def expert(
         "checkpoint_every": checkpoint_every,
         "eval_every": eval_every,
         "eval_episodes": eval_episodes,
+        "gamma": gamma,
     }
     config = ExpertConfig.for_env(
         env, algo=algo, steps=steps, seed=seed, torch_threads=threads,

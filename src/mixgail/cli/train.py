@@ -200,6 +200,7 @@ def train(
     eval_every: int | None = typer.Option(None, "--eval-every", help="Evaluate every this many env steps."),
     eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
     threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
+    gamma: float | None = typer.Option(None, "--gamma", help="Discount of every reward term."),
     label: str | None = typer.Option(None, "--label", help="The method's name in `mixgail report` (default: the algo)."),
 ) -> None:
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
@@ -207,7 +208,7 @@ def train(
         "reward_form": reward_form, "cor_form": cor_form, "cor_method": cor_method,
         "cor_offset": cor_offset, "num_envs": num_envs,
         "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
-        "torch_threads": threads, "label": label,
+        "torch_threads": threads, "label": label, "gamma": gamma,
     }  # fmt: skip
     run_training(
         TrainOptions(

@@ -162,6 +162,12 @@ EXPERT_PRESETS: dict[str, dict[str, Any]] = {
     # Racing: 2000-step episodes; bigger batches and minibatches for throughput.
     "Racing-v0": {"num_envs": 32, "rollout_steps": 256, "ppo": {"minibatch_size": 1024},
                   "eval_every": 100_000, "eval_episodes": 4},
+    # TORCS: 0.02 s steps, so gamma 0.99 looks only ~2 s ahead: PPO then learns to race flat
+    # out and leaves the track at g-track-1's first hard corner every time (return ~150k at
+    # 1-2M steps). 0.998 (~10 s) brakes for it: full 5,000-step episodes at 86-90% of the
+    # scripted driver's return from 0.9M steps. 8 TORCS processes per run (4 per core here).
+    "Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "gamma": 0.998,
+                 "eval_every": 100_000, "eval_episodes": 2},
 }
 """Per-env tuned values applied by :meth:`ExpertConfig.for_env` (and so by ``mixgail expert``)."""
 
