@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from mixgail.cli import main
-from mixgail.experiments.report import build_report, write_report
+from mixgail.experiments.report import build_report, render_markdown, write_report
 
 
 def _run(root: Path, label: str, algo: str, seed: int, curve: list[float], steps: int = 1000) -> Path:
@@ -41,6 +41,19 @@ def test_report_from_fabricated_runs(tmp_path: Path) -> None:
     first = (tmp_path / "table.md").read_text()
     write_report(tmp_path, title="test")
     assert (tmp_path / "table.md").read_text() == first
+
+
+def test_a_run_cut_short_is_counted_to_its_own_end(tmp_path: Path) -> None:
+    _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.8, 0.9])  # ran its 3,000 steps, never hit
+    cut = _run(tmp_path, "GAIL", "gail", 1, [0.0, 0.4])  # stopped after 1,000 of 3,000
+    config = json.loads((cut / "config.json").read_text())
+    (cut / "config.json").write_text(json.dumps({**config, "steps": 3000}))
+    report = build_report(tmp_path)
+    (gail,) = report.summaries
+    assert gail.seed_budgets == (3000.0, 1000.0) and gail.budget == 1000.0
+    assert len(report.short_runs) == 1 and "GAIL seed 1 stopped at 1,000 of 3,000" in report.short_runs[0]
+    table = render_markdown(report)
+    assert "> 3,000, > 1,000" in table and "Runs cut short" in table
 
 
 def test_broken_runs_are_named_and_skipped(tmp_path: Path, capsys) -> None:

@@ -85,6 +85,8 @@ class MethodSummary:
     final_reward: float
     seed_hitting_times: tuple[float, ...]
     """Per seed; inf where the seed never reached the threshold."""
+    seed_budgets: tuple[float, ...]
+    """Per seed: the last env step of its curve (a run cut short has a smaller one)."""
     median_hitting_time: float
     """Median over seeds (inf when more than half never reach it)."""
     median_interval: tuple[float, float]
@@ -109,6 +111,7 @@ def summarise_method(
         max_reward=float(np.nanmax(mean)),
         final_reward=float(mean[-1]),
         seed_hitting_times=seed_times,
+        seed_budgets=tuple(float(s[-1]) for s, _ in curves),
         median_hitting_time=float(np.median(seed_times)),
         median_interval=bootstrap_interval(seed_times, seed=seed),
         reached=int(sum(math.isfinite(t) for t in seed_times)),

@@ -16,7 +16,7 @@ import io
 import json
 import math
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -122,6 +122,8 @@ class Report:
     comparisons: list[dict[str, object]]
     warnings: list[str]
     runs: dict[str, list[Run]]
+    short_runs: list[str] = field(default_factory=list)
+    """Runs that stopped before their budget (kept in the table)."""
 
 
 def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
@@ -141,6 +143,11 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
         summarise_method(lab, [(r.steps, r.scaled) for r in sorted(by_label[lab], key=lambda r: r.seed)], threshold)
         for lab in order
     ]
+    short = [  # a run that stopped early shortens its method's averaged curve: say so
+        f"{lab} seed {r.seed} stopped at {r.steps[-1]:,.0f} of {r.budget:,.0f} env steps "
+        "(the seed-averaged curve ends there; its per-seed entry is counted to its own end)"
+        for lab in order for r in by_label[lab] if len(r.steps) and r.steps[-1] < r.budget
+    ]
     comparisons = []
     baselines = [s for s in summaries if by_label[s.label][0].algo == "gail"]
     if baselines:
@@ -148,11 +155,10 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
         for s in summaries:
             if s is base:
                 continue
-            # Seeds that never hit are censored at the budget: with them the ratio is a bound
-            # (the true hitting time is later than the budget), which the text marks.
-            censor = lambda ts, b: [min(t, b) for t in ts]  # noqa: E731
-            ratio, interval = hitting_time_ratio(censor(s.seed_hitting_times, s.budget),
-                                                 censor(base.seed_hitting_times, base.budget))
+            # Seeds that never hit are censored at their own budget: with them the ratio is a
+            # bound (the true hitting time is later than the budget), which the text marks.
+            censor = lambda m: [min(t, b) for t, b in zip(m.seed_hitting_times, m.seed_budgets)]  # noqa: E731
+            ratio, interval = hitting_time_ratio(censor(s), censor(base))
             comparisons.append(
                 {
                     "method": s.label,
@@ -163,7 +169,7 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
                     "p_beats": probability_of_beating(s.seed_hitting_times, base.seed_hitting_times),
                 }
             )
-    return Report(summaries, comparisons, warnings, dict(by_label))
+    return Report(summaries, comparisons, warnings, dict(by_label), short)
 
 
 def _bound(median: float, baseline_median: float) -> str:
@@ -205,7 +211,7 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
     )
     lines.append(
         "| Per-seed H.T. | "
-        + " | ".join(", ".join(_fmt_steps(t, m.budget) for t in m.seed_hitting_times) for m in s)
+        + " | ".join(", ".join(_fmt_steps(t, b) for t, b in zip(m.seed_hitting_times, m.seed_budgets)) for m in s)
         + " |"
     )
     modes = {r.scale_mode for runs in report.runs.values() for r in runs}
@@ -229,6 +235,8 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
             )
     if report.warnings:
         out += ["", "Runs left out:", ""] + [f"- {w}" for w in report.warnings]
+    if report.short_runs:
+        out += ["", "Runs cut short:", ""] + [f"- {w}" for w in report.short_runs]
     return "\n".join(out) + "\n"
 
 
