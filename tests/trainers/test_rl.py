@@ -46,6 +46,19 @@ def test_outputs_and_determinism(tmp_path, algo):
     assert any((tmp_path / "a" / "tb").iterdir())
 
 
+def test_the_best_evaluated_policy_is_kept(tmp_path):
+    train_expert(tiny("ppo", seed=3, steps=2048, eval_every=256), tmp_path)
+    rows = [r for r in read_progress(tmp_path / "progress.csv") if r["eval_return"] != "nan"]
+    best = max(rows, key=lambda r: float(r["eval_return"]))
+    policy = Policy.load(tmp_path / "policy_best.pt", env_id="Pendulum-v1")
+    assert policy.metadata["env_steps"] == int(best["env_steps"])
+    assert policy.metadata["eval_return"] == pytest.approx(float(best["eval_return"]))
+    # It is that policy: evaluated again on the same episodes it scores the same.
+    config = tiny("ppo", seed=3)
+    again = evaluate(config.env, policy, config.eval_episodes, seed=config.eval_seed)
+    assert again["return_mean"] == pytest.approx(float(best["eval_return"]))
+
+
 def test_resume_continues_from_the_saved_state(tmp_path):
     train_expert(tiny("ppo", steps=512), tmp_path)
     config = tiny("ppo", steps=1024)

@@ -55,7 +55,7 @@ def expert(
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its state.pt."),
 ) -> None:
     """Train an expert with PPO or TRPO on the true reward; writes config.json, progress.csv,
-    TensorBoard logs, checkpoints and policy.pt.
+    TensorBoard logs, checkpoints, policy.pt (final) and policy_best.pt (best evaluation).
     """
     from mixgail.envs.make import resolve_env_id
     from mixgail.trainers.rl import ExpertConfig, train_expert

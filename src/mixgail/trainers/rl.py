@@ -8,7 +8,8 @@ evaluation / checkpoints -> log. The per-iteration helpers live in
 Outputs in ``out_dir``: ``config.json``, ``progress.csv``, ``tb/`` (TensorBoard),
 ``checkpoints/policy_<env_steps>.pt`` every ``checkpoint_every`` env steps (starting with the
 untrained policy at 0: under-trained checkpoints are where negative demonstrations come
-from), ``policy.pt`` (final) and ``state.pt`` (everything needed to resume).
+from), ``policy.pt`` (final), ``policy_best.pt`` (the best evaluation's policy, its return in
+the metadata) and ``state.pt`` (everything needed to resume).
 """
 
 from __future__ import annotations
@@ -187,6 +188,8 @@ class _Run:
     next_eval: int = 0
     next_checkpoint: int = 0
     elapsed: float = 0.0
+    best_eval: float = -math.inf
+    """Best evaluation return so far (``policy_best.pt`` holds that policy)."""
 
 
 def _build(config: ExpertConfig, env: Any) -> _Run:
@@ -227,6 +230,7 @@ def _state_dict(config: ExpertConfig, run: _Run, rollout: RolloutState) -> dict[
         "next_eval": run.next_eval,
         "next_checkpoint": run.next_checkpoint,
         "elapsed": run.elapsed,
+        "best_eval": run.best_eval,
     }
 
 
@@ -306,6 +310,7 @@ def train_expert(config: ExpertConfig, out_dir: str | Path, resume: bool = False
             run.shuffle_gen.set_state(saved["shuffle_generator"])
             for name in ("iteration", "env_steps", "next_eval", "next_checkpoint", "elapsed"):
                 setattr(run, name, saved[name])
+            run.best_eval = float(saved.get("best_eval", -math.inf))  # older state files lack it
             set_rng_state(saved["rng"])
             rollout = RolloutState.start(env, seed=config.seed + 7919 * run.iteration)
             if saved["rollout_generator"] is not None:
@@ -355,6 +360,13 @@ def _train_loop(
         final = run.env_steps >= config.steps
         if run.env_steps >= run.next_eval or final:
             row.update(_evaluate(config, run.policy))
+            if row["eval_return"] > run.best_eval:
+                # RL curves need not end at their best (PPO on Torcs-v0 leaves the track again
+                # after driving whole episodes): keep the best evaluated policy too.
+                run.best_eval = float(row["eval_return"])
+                run.policy.save(out_dir / "policy_best.pt", metadata={
+                    "env_steps": run.env_steps, "algo": config.algo, "seed": config.seed,
+                    "eval_return": run.best_eval})
             while run.next_eval <= run.env_steps:
                 run.next_eval += config.eval_every if config.eval_every > 0 else config.steps
         else:
