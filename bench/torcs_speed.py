@@ -50,9 +50,15 @@ ALL_CPUS = sorted(os.sched_getaffinity(0))
 """The CPUs this process may use at start (measures pin it to one CPU and back)."""
 
 
+def _simple_steer(obs: np.ndarray) -> np.ndarray | float:
+    """SCR's simple driver's steering (towards the middle along the track axis) for one
+    observation (29,) or a batch (B, 29); it drives at constant throttle 0.5."""
+    return (obs[..., 0] * math.pi - 0.5 * obs[..., 20]) / 0.366
+
+
 def _simple_driver(obs: np.ndarray) -> tuple[float, float, float]:
     """SCR's simple driver: the trivial controller of the benchmark."""
-    return (obs[0] * math.pi - 0.5 * obs[20]) / 0.366, 0.5, 0.0
+    return _simple_steer(obs), 0.5, 0.0
 
 
 def _worker(cpu: int | None) -> TorcsWorker:
@@ -156,7 +162,7 @@ def vector_rate(steps: int, num_envs: int = 2, spin_us: float = 100.0) -> float:
         n = max(steps // num_envs, 200)
         t0 = time.perf_counter()
         for _ in range(n):
-            a[:, 0] = (obs[:, 0] * math.pi - 0.5 * obs[:, 20]) / 0.366  # _simple_driver
+            a[:, 0] = _simple_steer(obs)
             obs, *_ = env.step(a)
         return num_envs * n / (time.perf_counter() - t0)
     finally:

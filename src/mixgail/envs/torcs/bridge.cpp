@@ -356,45 +356,48 @@ void send_all(const void* buf, size_t n) {
     }
 }
 
-// Blocks for the next command; exits when the controller is gone or silent too long.
+// One recv of a command: true when a whole one arrived, false when there is none yet (or a
+// signal came first); exits when the controller closed the socket or sent a broken message.
+bool take_command(Command& c, int flags) {
+    ssize_t k = recv(g_cfg.fd, &c, sizeof(c), flags);
+    if (k == static_cast<ssize_t>(sizeof(c))) return true;
+    if (k < 0 && (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK)) return false;
+    _exit(0);
+}
+
+// Polls for up to MIXGAIL_SPIN_US: a command that arrives while this thread is still running
+// needs no wake-up, and a wake-up across CPUs (an inter-processor interrupt, a VM exit under
+// a hypervisor) costs tens of microseconds, more than a whole simulation step. Each attempt
+// yields, so a controller sharing this CPU is not starved.
+bool spin_for_command(Command& c) {
+    timespec t0{}, t{};
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (;;) {
+        if (take_command(c, MSG_DONTWAIT)) return true;
+        clock_gettime(CLOCK_MONOTONIC, &t);
+        if ((t.tv_sec - t0.tv_sec) * 1000000000L + (t.tv_nsec - t0.tv_nsec) > g_cfg.spin_ns)
+            return false;
+        sched_yield();
+    }
+}
+
+// The next command (spinning first, then blocking); exits when the controller is gone or
+// silent too long.
 Command recv_command() {
     Command c{};
-    // Spin first: a command that arrives while this thread is still running needs no
-    // wake-up, and a wake-up across CPUs (an inter-processor interrupt, a VM exit under a
-    // hypervisor) costs tens of microseconds, more than a whole simulation step. Each
-    // attempt yields, so a controller sharing this CPU is not starved.
-    if (g_cfg.spin_ns > 0) {
-        timespec t0{}, t{};
-        clock_gettime(CLOCK_MONOTONIC, &t0);
+    if (g_cfg.spin_ns <= 0 || !spin_for_command(c)) {
         for (;;) {
-            ssize_t k = recv(g_cfg.fd, &c, sizeof(c), MSG_DONTWAIT);
-            if (k == static_cast<ssize_t>(sizeof(c))) {
-                if (c.op == OP_QUIT) _exit(0);
-                return c;
+            if (g_cfg.timeout_s > 0) {
+                pollfd pfd{g_cfg.fd, POLLIN, 0};
+                int r = poll(&pfd, 1, static_cast<int>(g_cfg.timeout_s * 1000.0));
+                if (r == 0) die("no command from the controller within MIXGAIL_TIMEOUT");
+                if (r < 0) {
+                    if (errno == EINTR) continue;
+                    _exit(0);
+                }
             }
-            if (k == 0 || (k < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR))
-                _exit(0);
-            if (k > 0) _exit(0);
-            clock_gettime(CLOCK_MONOTONIC, &t);
-            if ((t.tv_sec - t0.tv_sec) * 1000000000L + (t.tv_nsec - t0.tv_nsec) > g_cfg.spin_ns)
-                break;
-            sched_yield();
+            if (take_command(c, 0)) break;
         }
-    }
-    for (;;) {
-        if (g_cfg.timeout_s > 0) {
-            pollfd pfd{g_cfg.fd, POLLIN, 0};
-            int r = poll(&pfd, 1, static_cast<int>(g_cfg.timeout_s * 1000.0));
-            if (r == 0) die("no command from the controller within MIXGAIL_TIMEOUT");
-            if (r < 0) {
-                if (errno == EINTR) continue;
-                _exit(0);
-            }
-        }
-        ssize_t k = recv(g_cfg.fd, &c, sizeof(c), 0);
-        if (k == static_cast<ssize_t>(sizeof(c))) break;
-        if (k < 0 && errno == EINTR) continue;
-        _exit(0);  // EOF or a broken message: the controller closed the socket
     }
     if (c.op == OP_QUIT) _exit(0);
     return c;

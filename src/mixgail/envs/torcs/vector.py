@@ -159,10 +159,7 @@ class TorcsVectorEnv(VectorEnv):
         self._i_dist = idx["distance_raced"]
         self._i_speed = idx["speed_x"]
         self._length = hello.length
-        self._mask_keys = [f"_{k}" for k in (*INFO_RAW, "progress", "lap", "speed_kmh",
-                                             "wall_contact", "car_contact", "offtrack",
-                                             "collision", "collisions", "end",
-                                             "torcs_failure", CURVATURE_KEY)]
+        self._mask_keys: list[str] | None = None  # "_" + every info key, from the first info
 
     @property
     def _raw(self) -> np.ndarray:
@@ -238,6 +235,8 @@ class TorcsVectorEnv(VectorEnv):
         info["torcs_failure"] = self._failed.copy()
         info[CURVATURE_KEY] = raw_t[self._curv].T
         # Every sub-env has every key: one shared, read-only mask per key.
+        if self._mask_keys is None:
+            self._mask_keys = [f"_{k}" for k in info]
         info.update(dict.fromkeys(self._mask_keys, self._ones))
         return info
 
