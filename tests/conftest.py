@@ -6,9 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import dataclasses
+
 from mixgail.data.collect import DemoSource, collect_demonstrations
 from mixgail.data.demonstrations import Demonstrations
+from mixgail.data.score_reference import reference_from_driver
 from mixgail.envs.make import make_vec_env
+from mixgail.evaluation import eval_protocol
 
 PENDULUM = "Pendulum-v1"
 
@@ -36,7 +40,10 @@ def _collect(driver, label: str, pairs: int, seed: int) -> Demonstrations:
 
 @pytest.fixture(scope="session")
 def pendulum_expert() -> Demonstrations:
-    return _collect(swing_up, "expert", 1600, seed=0)
+    demos = _collect(swing_up, "expert", 1600, seed=0)
+    # The score reference an expert dataset gets when it is made (mixgail collect does this).
+    reference = reference_from_driver(PENDULUM, lambda env: swing_up, "test-expert", eval_protocol(PENDULUM).seeds)
+    return dataclasses.replace(demos, score_reference=reference)
 
 
 @pytest.fixture(scope="session")

@@ -1,83 +1,179 @@
-"""Evaluation of a policy on the true reward: deterministic actions, frozen normaliser, a
-separate env instance. Never used for training.
+"""Evaluation on the true reward, under one protocol per env (docs/evaluation.md).
+
+The protocol: every evaluation of every run, seed and method on an env plays the same fixed
+list of episodes, one per reset seed in :attr:`EvalProtocol.seeds` (``EVAL_SEED``,
+``EVAL_SEED + 1``, ...), independent of the training ``--seed``. Policies act with their mean
+action and a frozen normaliser, in an env instance of their own. Curves then differ by
+policy, not by the luck of the start states, and scores from different runs can be compared
+and pooled. The same protocol scores the expert and a random policy once per dataset (the
+:class:`mixgail.data.score_reference.ScoreReference`), which fixes the score scale.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-from mixgail.data.rollout import RolloutState, collect_rollout
-from mixgail.envs.make import make_vec_env
+from mixgail.data.rollout import Driver, RolloutState, collect_rollout
+from mixgail.envs.make import make_vec_env, resolve_env_id
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
+
+EVAL_SEED = 1_000_000
+"""First evaluation reset seed; far above the training seeds (0..), the data-collection seeds
+(1000, 2000, 3000 + sub-env index) and the conditional-eta initial states (seed + 50,000)."""
+DEFAULT_EVAL_EPISODES = 10
+"""Episodes per evaluation on every env (the issue's floor; ``--eval-episodes`` overrides)."""
+MAX_EVAL_BATCH = {"mixgail/Torcs-v0": 10}
+"""Most sub-envs stepped at once during an evaluation (default 16): each TORCS sub-env is a
+simulator process."""
+
+
+@dataclass(frozen=True)
+class EvalProtocol:
+    """The fixed evaluation episodes of an env: one episode per reset seed."""
+
+    env_id: str
+    episodes: int = DEFAULT_EVAL_EPISODES
+    first_seed: int = EVAL_SEED
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.episodes, (int, np.integer)) or isinstance(self.episodes, bool) or self.episodes < 1:
+            raise MixgailError(f"--eval-episodes must be >= 1, got {self.episodes}")
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """(episodes,) reset seeds, one per evaluation episode."""
+        return tuple(range(self.first_seed, self.first_seed + int(self.episodes)))
+
+
+def eval_protocol(env_id: str, episodes: int | None = None) -> EvalProtocol:
+    """The protocol of ``env_id`` (any alias of a registered id gives the same one)."""
+    return EvalProtocol(resolve_env_id(env_id), DEFAULT_EVAL_EPISODES if episodes is None else episodes)
+
+
+def run_episodes(
+    env_id: str,
+    make_driver: Callable[[gym.vector.VectorEnv], Driver],
+    seeds: Sequence[int],
+    env_kwargs: dict[str, Any] | None = None,
+    policy: Policy | None = None,
+    max_batch: int | None = None,
+    max_steps: int = 10_000_000,
+) -> dict[str, Any]:
+    """Play one episode from each reset seed in ``seeds`` and report true-reward statistics.
+
+    Seeds are played in batches of consecutive seeds on a vector env (sub-env i of a batch
+    starting at seed s is reset with s + i, the Gymnasium rule), one episode per sub-env; a
+    sub-env's later episodes are not counted, so short episodes are not favoured.
+
+    Args:
+        make_driver: given the batch's vector env, returns the driver, raw observations
+            (B, D) -> env-scale actions (B, A).
+        policy: passed to the rollout only for its normaliser (not updated) when the driver
+            acts through it; None for drivers that need none.
+        max_batch: sub-envs per batch (default :data:`MAX_EVAL_BATCH`, else 16).
+
+    Returns:
+        ``return_mean``, ``return_std``, ``length_mean``, ``episodes``, ``returns`` and
+        ``lengths`` (lists in seed order) and, for every numeric key the env reports in its
+        final-step info (e.g. ``progress``, ``crashed``), ``<key>_mean``; ``crash_rate`` when
+        ``crashed`` is reported.
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise MixgailError("evaluation needs at least one episode")
+    env_id = resolve_env_id(env_id)
+    batch_size = int(max_batch or MAX_EVAL_BATCH.get(env_id, 16))
+    returns: dict[int, float] = {}
+    lengths: dict[int, int] = {}
+    infos: dict[str, dict[int, float]] = {}
+    steps = 0
+    for chunk in _consecutive_runs(seeds, batch_size):
+        env = make_vec_env(env_id, len(chunk), **(env_kwargs or {}))
+        try:
+            driver = make_driver(env)
+            state = RolloutState.start(env, seed=chunk[0])
+            pending = set(range(len(chunk)))
+            while pending:
+                if steps >= max_steps:
+                    raise MixgailError(f"evaluation did not finish {len(seeds)} episodes in {max_steps} env steps")
+                batch = collect_rollout(env, policy, 64, state, driver=driver, update_normalizer=False)
+                steps += batch.size
+                for e, env_index in enumerate(batch.episode_env_index):
+                    env_index = int(env_index)
+                    if env_index not in pending:
+                        continue
+                    pending.discard(env_index)
+                    seed = chunk[env_index]
+                    returns[seed] = float(batch.episode_returns[e])
+                    lengths[seed] = int(batch.episode_lengths[e])
+                    for key, values in batch.episode_info.items():
+                        infos.setdefault(key, {})[seed] = float(values[e])
+        finally:
+            env.close()
+
+    ordered = [returns[s] for s in seeds]
+    result: dict[str, Any] = {
+        "return_mean": float(np.mean(ordered)),
+        "return_std": float(np.std(ordered)),
+        "length_mean": float(np.mean([lengths[s] for s in seeds])),
+        "episodes": len(seeds),
+        "returns": ordered,
+        "lengths": [lengths[s] for s in seeds],
+    }
+    for key, by_seed in infos.items():
+        values = [by_seed[s] for s in seeds if s in by_seed]
+        result[f"{key}_mean"] = float(np.nanmean(values)) if values and not np.all(np.isnan(values)) else float("nan")
+    if "crashed" in infos:
+        result["crash_rate"] = result["crashed_mean"]
+    return result
+
+
+def _consecutive_runs(seeds: list[int], size: int) -> list[list[int]]:
+    """Split ``seeds`` into runs of consecutive integers of at most ``size`` each."""
+    runs: list[list[int]] = []
+    for seed in seeds:
+        if runs and len(runs[-1]) < size and seed == runs[-1][-1] + 1:
+            runs[-1].append(seed)
+        else:
+            runs.append([seed])
+    return runs
 
 
 def evaluate(
     env_id: str,
     policy: Policy,
-    episodes: int,
-    seed: int,
+    protocol: EvalProtocol | Sequence[int],
     env_kwargs: dict[str, Any] | None = None,
-    num_envs: int | None = None,
-    max_steps: int = 1_000_000,
+    max_batch: int | None = None,
 ) -> dict[str, Any]:
-    """Run ``episodes`` episodes with the policy's mean action and report true-reward stats.
+    """Score ``policy`` (mean action, frozen normaliser) on the protocol's episodes.
 
-    Sub-env i of ``num_envs`` (default ``min(episodes, 16)``) is seeded ``seed + i`` and runs
-    a fixed quota of episodes (``episodes`` split as evenly as possible), so the result does
-    not favour short episodes. The policy's normaliser is not updated.
-
-    Returns:
-        ``return_mean``, ``return_std``, ``length_mean``, ``episodes``, ``returns`` (list),
-        ``lengths`` (list) and, for every numeric key the env reports in its final-step info
-        (e.g. ``progress``, ``crashed``), ``<key>_mean``; ``crash_rate`` when ``crashed`` is
-        reported.
+    ``protocol`` is an :class:`EvalProtocol` or an explicit list of reset seeds. See
+    :func:`run_episodes` for what is returned.
     """
-    if episodes < 1:
-        raise MixgailError(f"evaluation needs episodes >= 1, got {episodes}")
-    num_envs = int(num_envs or min(episodes, 16))
-    env = make_vec_env(env_id, num_envs, **(env_kwargs or {}))
-    quota = np.full(num_envs, episodes // num_envs)
-    quota[: episodes % num_envs] += 1
-    done = np.zeros(num_envs, np.int64)
-    returns: list[float] = []
-    lengths: list[int] = []
-    infos: dict[str, list[float]] = {}
-    try:
-        state = RolloutState.start(env, seed=seed)
+    seeds = protocol.seeds if isinstance(protocol, EvalProtocol) else tuple(protocol)
 
-        def driver(obs: np.ndarray) -> np.ndarray:
-            return policy.act(obs, deterministic=True)
+    def make_driver(env: gym.vector.VectorEnv) -> Driver:
+        return lambda obs: policy.act(obs, deterministic=True)
 
-        steps = 0
-        while (done < quota).any():
-            if steps >= max_steps:
-                raise MixgailError(f"evaluation did not finish {episodes} episodes in {max_steps} steps")
-            batch = collect_rollout(env, policy, 64, state, driver=driver, update_normalizer=False)
-            steps += batch.size
-            for e, env_index in enumerate(batch.episode_env_index):
-                if done[env_index] >= quota[env_index]:
-                    continue
-                done[env_index] += 1
-                returns.append(float(batch.episode_returns[e]))
-                lengths.append(int(batch.episode_lengths[e]))
-                for key, values in batch.episode_info.items():
-                    infos.setdefault(key, []).append(float(values[e]))
-    finally:
-        env.close()
+    return run_episodes(env_id, make_driver, seeds, env_kwargs, policy=policy, max_batch=max_batch)
 
-    result: dict[str, Any] = {
-        "return_mean": float(np.mean(returns)),
-        "return_std": float(np.std(returns)),
-        "length_mean": float(np.mean(lengths)),
-        "episodes": len(returns),
-        "returns": returns,
-        "lengths": lengths,
-    }
-    for key, values in infos.items():
-        result[f"{key}_mean"] = float(np.nanmean(values)) if len(values) else float("nan")
-    if "crashed" in infos:
-        result["crash_rate"] = result["crashed_mean"]
-    return result
+
+def random_driver(seed: int = EVAL_SEED) -> Callable[[gym.vector.VectorEnv], Driver]:
+    """A driver factory for uniformly random actions within the env's bounds (seeded, so a
+    random policy's return under a protocol is reproducible)."""
+    rng = np.random.default_rng(seed)
+
+    def make_driver(env: gym.vector.VectorEnv) -> Driver:
+        low, high = env.single_action_space.low, env.single_action_space.high
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise MixgailError("a random policy needs an action space with finite bounds")
+        return lambda obs: rng.uniform(low, high, size=(len(obs), len(low))).astype(np.float32)
+
+    return make_driver

@@ -11,7 +11,9 @@ import pytest
 from mixgail.cli import main
 from mixgail.data.collect import DemoSource, collect_demonstrations
 from mixgail.data.demonstrations import Demonstrations, EpisodeInfo, save_demonstrations
+from mixgail.data.score_reference import reference_from_driver
 from mixgail.envs.make import make_vec_env
+from mixgail.evaluation import eval_protocol
 from mixgail.logging import read_progress
 from mixgail.nets.policy import Policy
 
@@ -30,6 +32,9 @@ def expert_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     env = make_vec_env("Pendulum-v1", 1)
     demos = collect_demonstrations(env, DemoSource("swing-up", driver=swing_up), 400, "expert", 0, "Pendulum-v1")
     env.close()
+    # The score reference `mixgail collect` measures for an expert dataset.
+    reference = reference_from_driver("Pendulum-v1", lambda env: swing_up, "swing-up", eval_protocol("Pendulum-v1").seeds)
+    demos = dataclasses.replace(demos, score_reference=reference)
     return save_demonstrations(demos, tmp_path_factory.mktemp("data") / "expert")
 
 

@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 from mixgail.cli import main
 from mixgail.experiments.report import build_report, render_markdown, write_report
 
@@ -74,3 +77,43 @@ def test_report_errors(tmp_path: Path, capsys) -> None:
     assert "not a directory" in capsys.readouterr().err
     assert main(["report", str(tmp_path)]) == 1
     assert "no run directories" in capsys.readouterr().err
+
+
+def _with_protocol(run: Path, seeds: list[int]) -> None:
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**config, "eval_seeds": seeds}))
+
+
+def test_report_gives_iqm_and_probability_of_improvement(tmp_path: Path) -> None:
+    for seed, curve in enumerate([[0.0, 0.2, 0.4], [0.0, 0.3, 0.5], [0.0, 0.1, 0.6], [0.0, 0.2, 0.7]]):
+        _with_protocol(_run(tmp_path, "GAIL", "gail", seed, curve), [5, 6])
+    for seed, curve in enumerate([[0.0, 0.8, 0.9], [0.0, 0.9, 1.0], [0.0, 0.7, 0.8], [0.0, 1.0, 1.1]]):
+        _with_protocol(_run(tmp_path, "MixGAIL", "mixgail", seed, curve), [5, 6])
+    report = write_report(tmp_path, title="a title")
+    # IQM of 4 finals = mean of the middle two: GAIL (0.5 + 0.6) / 2, MixGAIL (0.9 + 1.0) / 2.
+    assert report.statistics["GAIL"]["final"].value == pytest.approx(0.55)
+    assert report.statistics["MixGAIL"]["final"].value == pytest.approx(0.95)
+    # AUC of [0, a, b] at steps [0, 1000, 2000]: trapezoids (0 + a) / 2 + (a + b) / 2 per 1000
+    # steps, over a 2000-step span: (2a + b) / 4.
+    gail_auc = sorted((2 * a + b) / 4 for a, b in [(0.2, 0.4), (0.3, 0.5), (0.1, 0.6), (0.2, 0.7)])
+    assert report.statistics["GAIL"]["auc"].value == pytest.approx(np.mean(gail_auc[1:3]))
+    (c,) = report.comparisons
+    assert c["poi_final"].value == 1.0 and c["poi_auc"].value == 1.0  # every MixGAIL seed above every GAIL seed
+    table = (tmp_path / "table.md").read_text()
+    assert "## IQM" in table and "## Probability of improvement" in table and "| MixGAIL vs GAIL | 1.00 [1.00, 1.00]" in table
+    assert "same 2 episodes (reset seeds 5..6)" in table
+    assert (tmp_path / "profile.png").stat().st_size > 10_000
+    # A later `mixgail report DIR` without --title keeps the experiment's title.
+    write_report(tmp_path)
+    assert (tmp_path / "table.md").read_text().startswith("# a title\n")
+
+
+def test_runs_evaluated_on_other_episodes_are_refused(tmp_path: Path, capsys) -> None:
+    _with_protocol(_run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5]), [5, 6])
+    other = _run(tmp_path, "MixGAIL", "mixgail", 0, [0.0, 0.9])
+    _with_protocol(other, [7, 8])
+    assert main(["report", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: runs were evaluated on different episodes") and "\n" not in err
+    assert "GAIL/seed_0" in err and "MixGAIL/seed_0" in err
+    assert not (tmp_path / "table.md").exists()

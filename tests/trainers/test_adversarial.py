@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mixgail.evaluation import eval_protocol
+
 from mixgail.errors import MixgailError
 from mixgail.trainers.adversarial import AdversarialTrainer
 from mixgail.trainers.config import AdversarialConfig
@@ -41,8 +43,17 @@ def test_run_writes_config_progress_and_policy(algo, tmp_path, pendulum_expert, 
     negative = None if algo == "gail" else pendulum_negative
     AdversarialTrainer(_config(algo), pendulum_expert, negative, out).train()
     config = json.loads((out / "config.json").read_text())
-    assert config["algo"] == algo and config["performance_scale"]["mode"] == "random-normalised"
+    assert config["algo"] == algo
+    # The fixed protocol and the dataset's score reference (restricted to the run's episodes)
+    # are copied into config.json, and scaled performance uses exactly that reference.
+    seeds = eval_protocol("Pendulum-v1", config["eval_episodes"]).seeds
+    assert config["eval_seeds"] == list(seeds)
+    reference = pendulum_expert.score_reference.restricted(seeds)
+    assert config["score_reference"] == reference.to_dict()
     rows = _rows(out / "progress.csv")
+    for r in rows:
+        if r["eval_return"] not in ("", "nan"):
+            assert float(r["scaled_performance"]) == pytest.approx(reference.scale(float(r["eval_return"])))
     assert set(REQUIRED_COLUMNS) <= set(rows[0])
     assert [float(r["env_steps"]) for r in rows] == [0, 256, 512, 768, 1024]
     evals = [r for r in rows if r["eval_return"] not in ("", "nan")]
@@ -156,3 +167,20 @@ def test_cor_offset_shifts_the_cor_reward_term_only(tmp_path, pendulum_expert, p
     assert cor_mean == cor_mean_shifted == pytest.approx(float(plain["cor"].mean()))  # CoR itself is logged
     with pytest.raises(MixgailError, match="cor-offset"):
         _config("mixgail", cor_offset=float("nan"))
+
+
+def test_every_seed_and_method_is_evaluated_on_the_same_episodes(tmp_path, pendulum_expert, pendulum_negative) -> None:
+    from mixgail.trainers.rl import ExpertConfig, train_expert
+
+    seen = []
+    for algo, seed in (("gail", 0), ("mixgail", 7), ("mixgail-gradient", 11)):
+        out = tmp_path / f"{algo}-{seed}"
+        negative = None if algo == "gail" else pendulum_negative
+        AdversarialTrainer(_config(algo, seed=seed, steps=256), pendulum_expert, negative, out).train()
+        seen.append(json.loads((out / "config.json").read_text())["eval_seeds"])
+    # `mixgail expert` evaluates on the same protocol.
+    expert = ExpertConfig.for_env("Pendulum-v1", steps=256, num_envs=2, rollout_steps=128, eval_every=0,
+                                  eval_episodes=2, checkpoint_every=0, seed=5, hidden=(8,))
+    train_expert(expert, tmp_path / "expert")
+    seen.append(json.loads((tmp_path / "expert" / "config.json").read_text())["eval_seeds"])
+    assert all(s == list(eval_protocol("Pendulum-v1", 2).seeds) for s in seen), seen

@@ -11,7 +11,9 @@ import pytest
 
 from mixgail.data.collect import DemoSource, collect_demonstrations
 from mixgail.data.demonstrations import Demonstrations
+from mixgail.data.score_reference import reference_from_driver
 from mixgail.envs.make import make_vec_env
+from mixgail.evaluation import eval_protocol
 from mixgail.errors import MixgailError
 from mixgail.logging import read_progress
 from mixgail.nets.policy import Policy
@@ -30,9 +32,12 @@ def swing_up(obs: np.ndarray) -> np.ndarray:
 def pendulum_expert(pairs: int = 2000) -> Demonstrations:
     env = make_vec_env("Pendulum-v1", 1)
     try:
-        return collect_demonstrations(env, DemoSource("swing-up", driver=swing_up), pairs, "expert", 0, "Pendulum-v1")
+        demos = collect_demonstrations(env, DemoSource("swing-up", driver=swing_up), pairs, "expert", 0, "Pendulum-v1")
     finally:
         env.close()
+    # The score reference `mixgail collect` measures for an expert dataset.
+    reference = reference_from_driver("Pendulum-v1", lambda env: swing_up, "swing-up", eval_protocol("Pendulum-v1").seeds)
+    return dataclasses.replace(demos, score_reference=reference)
 
 
 def test_bc_run_writes_its_files(tmp_path: Path) -> None:
@@ -42,7 +47,8 @@ def test_bc_run_writes_its_files(tmp_path: Path) -> None:
     run = tmp_path / "run"
     saved = json.loads((run / "config.json").read_text())
     assert saved["algo"] == "bc" and saved["steps"] == 60
-    assert saved["performance_scale"]["mode"] == "random-normalised"  # Pendulum returns are negative
+    assert saved["eval_seeds"] == list(eval_protocol("Pendulum-v1", 2).seeds)
+    assert saved["score_reference"] == expert.score_reference.restricted(tuple(saved["eval_seeds"])).to_dict()
     rows = read_progress(run / "progress.csv")
     assert list(rows[0])[: len(BC_COLUMNS)] == BC_COLUMNS
     assert [float(r["bc_steps"]) for r in rows] == [0, 20, 40, 60]

@@ -55,7 +55,7 @@ def test_the_best_evaluated_policy_is_kept(tmp_path):
     assert policy.metadata["eval_return"] == pytest.approx(float(best["eval_return"]))
     # It is that policy: evaluated again on the same episodes it scores the same.
     config = tiny("ppo", seed=3)
-    again = evaluate(config.env, policy, config.eval_episodes, seed=config.eval_seed)
+    again = evaluate(config.env, policy, range(config.eval_seed, config.eval_seed + config.eval_episodes))
     assert again["return_mean"] == pytest.approx(float(best["eval_return"]))
 
 
@@ -84,7 +84,7 @@ def test_short_ppo_run_improves_on_the_true_reward(tmp_path):
                                   ppo={"minibatch_size": 128})
     final = train_expert(config, tmp_path)
     untrained = Policy.load(tmp_path / "checkpoints" / "policy_0.pt")
-    before = evaluate("Pendulum-v1", untrained, episodes=8, seed=123)["return_mean"]
-    after = evaluate("Pendulum-v1", Policy.load(final), episodes=8, seed=123)["return_mean"]
+    before = evaluate("Pendulum-v1", untrained, range(123, 131))["return_mean"]
+    after = evaluate("Pendulum-v1", Policy.load(final), range(123, 131))["return_mean"]
     # an untrained policy scores about -1100; these 40k steps reach about -210 (seed 0)
     assert after > before + 500 and after > -400, (before, after)

@@ -1,4 +1,4 @@
-"""`mixgail collect`, `mixgail datasets info`, `mixgail datasets export-minari`."""
+"""`mixgail collect`, `mixgail datasets info|add-reference|export-minari`."""
 
 from __future__ import annotations
 
@@ -59,6 +59,16 @@ def collect(
         f"wrote {out}: {demos.num_pairs} {demos.label} pairs, {demos.num_episodes} episodes, "
         f"mean return {demos.mean_return:.4g}, crash rate {demos.crash_rate:.0%}"
     )
+    if demos.score_reference is not None:
+        typer.echo(_reference_line(demos.score_reference))
+
+
+def _reference_line(ref) -> str:  # noqa: ANN001
+    warning = "" if ref.usable else " (warning: the expert does not beat a random policy; runs will refuse this data)"
+    return (
+        f"score reference on the {ref.episodes} evaluation episodes: expert {ref.expert_return:.4g} "
+        f"({ref.source}), random {ref.random_return:.4g}{warning}"
+    )
 
 
 @datasets_app.command("info")
@@ -80,6 +90,39 @@ def info(path: Path = typer.Argument(..., help="Dataset path.")) -> None:
             text = str(value)
         table.add_row(key, text)
     Console(width=200).print(table)
+
+
+@datasets_app.command("add-reference")
+def add_reference(
+    path: Path = typer.Argument(..., help="Expert dataset path."),
+    policy: str | None = typer.Option(
+        None, "--policy", help="The expert to re-run: 'scripted' or a policy checkpoint (default: the dataset's "
+        "recorded source, when it can be re-run)."
+    ),
+    speed_scale: float = typer.Option(1.0, "--speed-scale", help="Scripted driver only: its target-speed multiplier."),
+) -> None:
+    """Measure the dataset's score reference (R_expert, R_random on the env's evaluation
+    episodes) and store it in its metadata.json."""
+    from mixgail.data.demonstrations import load_demonstrations, store_score_reference
+    from mixgail.data.score_reference import ExpertSource, measure_score_reference, source_from_record
+    from mixgail.evaluation import eval_protocol
+
+    demos = load_demonstrations(path)
+    if demos.label != "expert":
+        raise MixgailError(f"{path}: a score reference belongs to an expert dataset, this one is {demos.label!r}")
+    if policy is not None:
+        source = ExpertSource.from_policy_arg(policy, speed_scale)
+    else:
+        source = source_from_record(demos.sources[0]) if len(demos.sources) == 1 else None
+        if source is None:
+            raise MixgailError(
+                f"{path}: its source ({', '.join(demos.sources)}) cannot be re-run; name the expert with --policy"
+            )
+    reference = measure_score_reference(
+        demos.env_id, source, eval_protocol(demos.env_id).seeds, demos.env_kwargs
+    )
+    store_score_reference(path, reference)
+    typer.echo(f"{path}: " + _reference_line(reference))
 
 
 @datasets_app.command("export-minari")

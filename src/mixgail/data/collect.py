@@ -352,11 +352,15 @@ def collect(
     max_env_steps: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     env_kwargs: dict | None = None,
+    score_reference: bool = True,
 ) -> Demonstrations:
     """What ``mixgail collect`` does before saving: make the env and the source, collect.
 
     See :func:`collect_demonstrations` and :func:`make_source` for the arguments;
-    ``env_kwargs`` go to the env constructor and are recorded with the dataset.
+    ``env_kwargs`` go to the env constructor and are recorded with the dataset. An expert
+    dataset also gets its score reference (``score_reference=True``): the source re-run
+    deterministically, and a random policy, on the env's evaluation episodes
+    (:mod:`mixgail.data.score_reference`).
     """
     from mixgail.envs.make import make_vec_env, resolve_env_id
 
@@ -368,9 +372,20 @@ def collect(
     env = make_vec_env(env_id, num_envs, **(env_kwargs or {}))
     try:
         source = make_source(env, env_id, policy, noise, speed_scale, deterministic, seed)
-        return collect_demonstrations(
+        demos = collect_demonstrations(
             env, source, num_pairs, label, seed, env_id, crashed_only, max_env_steps,
             env_kwargs=env_kwargs, progress=progress,
         )  # fmt: skip
     finally:
         env.close()
+    if label == "expert" and score_reference:
+        import dataclasses
+
+        from mixgail.data.score_reference import ExpertSource, measure_score_reference
+        from mixgail.evaluation import eval_protocol
+
+        reference = measure_score_reference(
+            env_id, ExpertSource.from_policy_arg(policy, speed_scale), eval_protocol(env_id).seeds, env_kwargs
+        )
+        demos = dataclasses.replace(demos, score_reference=reference)
+    return demos

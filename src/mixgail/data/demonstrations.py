@@ -27,6 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from mixgail.data.score_reference import ScoreReference
 from mixgail.errors import MixgailError
 
 FORMAT_NAME = "mixgail-demonstrations"
@@ -103,6 +104,9 @@ class Demonstrations:
     """Keyword arguments the env was made with (JSON-serialisable)."""
     created_by: str = ""
     """Software that wrote the data, e.g. ``mixgail 0.1.0``."""
+    score_reference: ScoreReference | None = None
+    """Expert datasets: R_expert and R_random under the env's evaluation protocol, the score
+    scale of every run that imitates this data (:mod:`mixgail.data.score_reference`)."""
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -383,6 +387,7 @@ def _dataset_metadata(demos: Demonstrations, name: str) -> dict[str, Any]:
             "obs_shape": list(demos.obs_shape),
             "action_shape": list(demos.action_shape),
             "created_by": demos.created_by,
+            **({"score_reference": demos.score_reference.to_dict()} if demos.score_reference else {}),
         },
     }
 
@@ -459,6 +464,10 @@ def load_demonstrations(
             label=str(info["label"]),
             env_kwargs=dict(info.get("env_kwargs") or {}),
             created_by=str(info.get("created_by", "")),
+            score_reference=(
+                ScoreReference.from_dict(info["score_reference"], where=f"{root}: score_reference")
+                if info.get("score_reference") is not None else None
+            ),
         )
     except MixgailError as exc:
         raise MixgailError(f"{root}: {str(exc).removeprefix('demonstrations: ')}") from None
@@ -589,4 +598,30 @@ def summarize(demos: Demonstrations) -> Mapping[str, Any]:
         "crash rate": demos.crash_rate,
         "sources": ", ".join(demos.sources),
         "created by": demos.created_by,
+        **_reference_summary(demos.score_reference),
     }
+
+
+def _reference_summary(ref: ScoreReference | None) -> dict[str, Any]:
+    if ref is None:
+        return {"score reference": "none (expert datasets get one: mixgail datasets add-reference PATH)"}
+    return {
+        "score reference: expert return": ref.expert_return,
+        "score reference: random return": ref.random_return,
+        "score reference: episodes": f"{ref.episodes} (reset seeds {ref.eval_seeds[0]}..{ref.eval_seeds[-1]})",
+        "score reference: source": ref.source,
+    }
+
+
+def store_score_reference(path: str | os.PathLike, reference: ScoreReference) -> None:
+    """Write ``reference`` into the dataset's metadata.json (atomically; the data file is not
+    touched). The dataset must be a valid expert dataset."""
+    from mixgail.checkpoint import atomic_write_text
+
+    root = Path(path)
+    demos = load_demonstrations(root)
+    if demos.label != "expert":
+        raise MixgailError(f"{root}: a score reference belongs to an expert dataset, this one is {demos.label!r}")
+    meta = _read_metadata(root)
+    meta["mixgail"]["score_reference"] = reference.to_dict()
+    atomic_write_text(root / _METADATA_FILE, json.dumps(meta))

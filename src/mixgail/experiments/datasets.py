@@ -64,7 +64,8 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     candidates = []
     for ckpt in sorted((run / "checkpoints").glob("policy_*.pt"), key=lambda p: int(p.stem.split("_")[1])):
         policy = Policy.load(ckpt, env_id=env)
-        result = evaluate(env, policy, episodes=8, seed=seed + 1, env_kwargs=env_kwargs)
+        # Choosing the source is not scoring: its own 8 start states, not the evaluation ones.
+        result = evaluate(env, policy, range(seed + 1, seed + 9), env_kwargs=env_kwargs)
         crash = _crash_rate(result)
         candidates.append({"checkpoint": str(ckpt), "return_mean": float(result["return_mean"]), "crash_rate": crash})
     if not candidates:

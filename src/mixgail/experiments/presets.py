@@ -42,14 +42,15 @@ DEFAULT_STEPS = {"mixgail/RCCar-v0": 200_000, "mixgail/Racing-v0": 1_000_000, "m
 
 DEFAULT_TRAIN = {
     # RC car: short episodes, a few thousand demo pairs.
-    "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 4_096, "eval_episodes": 5},
-    "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 2},
+    "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 4_096},
+    "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960},
     # TORCS: 8 simulator processes per run (4 per core here). One Python controller steps them
     # all, and its per-step cost (policy, bookkeeping) is paid once per batch: 8 envs gave
     # 2x the training env steps/s of 2 (3.7k -> 7.6k, MixGAIL, 2,048 steps per iteration).
-    "mixgail/Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "eval_every": 40_960, "eval_episodes": 2},
+    "mixgail/Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "eval_every": 40_960},
 }
-"""Training defaults per env, merged under each method's own overrides."""
+"""Training defaults per env, merged under each method's own overrides. Evaluation is the
+env's protocol (10 fixed episodes; mixgail.evaluation) for every preset."""
 
 
 @dataclass(frozen=True)

@@ -3,10 +3,14 @@
 A run directory is any folder under DIR holding ``config.json`` and ``progress.csv`` (written
 by the trainers). Runs are grouped into methods by the config's ``label`` (falling back to
 ``algo``); each method's curves are the rows with a finite ``scaled_performance``. Nothing is
-read but these files, so a report is reproducible from them.
+read but these files, so a report is reproducible from them. Runs evaluated on different
+episodes (``eval_seeds`` in config.json) are not comparable, and the report refuses them.
 
-Writes into DIR: ``table.md`` (the Table I-III columns, per-seed statistics and a summary of
-each comparison with the GAIL baseline), ``table.csv`` and ``curves.png``.
+Writes into DIR: ``table.md`` (the Table I-III columns, per-seed statistics, the IQM of the
+final score and of the area under the curve with stratified-bootstrap CIs, the probability
+of improvement over GAIL, and the hitting-time comparison), ``table.csv``, ``curves.png``
+(mean and 95% bootstrap CI of the mean), ``profile.png`` (performance profiles of the final
+score) and ``report.json`` (the title, so a later ``mixgail report DIR`` keeps it).
 """
 
 from __future__ import annotations
@@ -30,6 +34,15 @@ from mixgail.experiments.metrics import (
     probability_of_beating,
     summarise_method,
 )
+from mixgail.experiments.statistics import (
+    Estimate,
+    area_under_curve,
+    iqm_estimate,
+    probability_of_improvement_estimate,
+)
+
+REPORT_META = "report.json"
+"""Written next to table.md: the report's title (kept by later ``mixgail report`` calls)."""
 
 
 @dataclass
@@ -41,12 +54,24 @@ class Run:
     algo: str
     seed: int
     budget: float
-    scale_mode: str
-    """How scaled performance was computed ("ratio" or "random-normalised")."""
+    scale: str
+    """How scaled performance was computed, in words (from config.json)."""
+    eval_seeds: tuple[int, ...] | None
+    """The evaluation episodes' reset seeds (None: a run made before the protocol)."""
     steps: np.ndarray
     """(K,) env steps of the evaluations."""
     scaled: np.ndarray
     """(K,) scaled performance at those steps."""
+
+    @property
+    def final(self) -> float:
+        """Scaled performance at the run's last evaluation."""
+        return float(self.scaled[-1])
+
+    @property
+    def auc(self) -> float:
+        """Mean scaled performance over the run (area under its curve / its span)."""
+        return area_under_curve(self.steps, self.scaled)
 
 
 def read_run(path: Path) -> Run:
@@ -84,10 +109,36 @@ def read_run(path: Path) -> Run:
         algo=str(config.get("algo", "")),
         seed=int(config.get("seed", 0)),
         budget=float(config.get("steps", steps[-1])),
-        scale_mode=str((config.get("performance_scale") or {}).get("mode", "ratio")),
+        scale=_scale_text(config),
+        eval_seeds=tuple(int(x) for x in config["eval_seeds"]) if isinstance(config.get("eval_seeds"), list) else None,
         steps=np.asarray(steps),
         scaled=np.asarray(scaled),
     )
+
+
+def _scale_text(config: dict) -> str:
+    ref = config.get("score_reference")
+    if isinstance(ref, dict):
+        return (f"(R - R_random) / (R_expert - R_random) with R_expert = {ref.get('expert_return', math.nan):.6g} "
+                f"and R_random = {ref.get('random_return', math.nan):.6g} ({ref.get('source', '?')} and uniformly "
+                f"random actions on the same {ref.get('episodes', '?')} evaluation episodes)")
+    old = (config.get("performance_scale") or {}).get("mode", "ratio")  # runs made before score references
+    return ("R / (the expert data's mean return)" if old == "ratio"
+            else "(R - R_random) / (R_expert - R_random), R_expert the expert data's mean return")
+
+
+def check_same_protocol(runs: list[Run]) -> None:
+    """Refuse to compare runs evaluated on different episodes (one line naming two of them)."""
+    by_seeds: dict[tuple[int, ...] | None, list[Run]] = defaultdict(list)
+    for run in runs:
+        by_seeds[run.eval_seeds].append(run)
+    if len(by_seeds) > 1:
+        (a, runs_a), (b, runs_b) = list(by_seeds.items())[:2]
+        describe = lambda seeds: "no recorded eval_seeds" if seeds is None else f"{len(seeds)} episodes from seed {seeds[0]}"  # noqa: E731
+        raise MixgailError(
+            f"runs were evaluated on different episodes, so their scores do not compare: {runs_a[0].path} "
+            f"({describe(a)}) vs {runs_b[0].path} ({describe(b)}); report them separately"
+        )
 
 
 def find_runs(root: Path) -> tuple[list[Run], list[str]]:
@@ -124,6 +175,8 @@ class Report:
     runs: dict[str, list[Run]]
     short_runs: list[str] = field(default_factory=list)
     """Runs that stopped before their budget (kept in the table)."""
+    statistics: dict[str, dict[str, Estimate]] = field(default_factory=dict)
+    """Per method: ``final`` and ``auc``, the IQM over seeds with its 95% bootstrap CI."""
 
 
 def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
@@ -135,6 +188,7 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
     if not runs:
         detail = f" ({len(warnings)} unreadable: {warnings[0]})" if warnings else ""
         raise MixgailError(f"no run directories with config.json and progress.csv under {root}{detail}")
+    check_same_protocol(runs)
     by_label: dict[str, list[Run]] = defaultdict(list)
     for run in runs:
         by_label[run.label].append(run)
@@ -148,6 +202,15 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
         "(the seed-averaged curve ends there; its per-seed entry is counted to its own end)"
         for lab in order for r in by_label[lab] if len(r.steps) and r.steps[-1] < r.budget
     ]
+    for lab in order:
+        by_label[lab].sort(key=lambda r: r.seed)
+    statistics = {
+        lab: {
+            "final": iqm_estimate([r.final for r in by_label[lab]]),
+            "auc": iqm_estimate([r.auc for r in by_label[lab]]),
+        }
+        for lab in order
+    }
     comparisons = []
     baselines = [s for s in summaries if by_label[s.label][0].algo == "gail"]
     if baselines:
@@ -167,9 +230,17 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
                     "interval": interval,
                     "bound": _bound(s.median_hitting_time, base.median_hitting_time),
                     "p_beats": probability_of_beating(s.seed_hitting_times, base.seed_hitting_times),
+                    # Probability of improvement (Agarwal et al. 2021) on the final score and on
+                    # the area under the curve (speed), with stratified-bootstrap CIs.
+                    "poi_final": probability_of_improvement_estimate(
+                        [r.final for r in by_label[s.label]], [r.final for r in by_label[base.label]]
+                    ),
+                    "poi_auc": probability_of_improvement_estimate(
+                        [r.auc for r in by_label[s.label]], [r.auc for r in by_label[base.label]]
+                    ),
                 }
             )
-    return Report(summaries, comparisons, warnings, dict(by_label), short)
+    return Report(summaries, comparisons, warnings, dict(by_label), short, statistics)
 
 
 def _bound(median: float, baseline_median: float) -> str:
@@ -214,20 +285,43 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
         + " | ".join(", ".join(_fmt_steps(t, b) for t, b in zip(m.seed_hitting_times, m.seed_budgets)) for m in s)
         + " |"
     )
-    modes = {r.scale_mode for runs in report.runs.values() for r in runs}
-    scaling = (
-        "evaluation return / the expert data's mean return" if modes == {"ratio"}
-        else "(R - R_random) / (R_expert - R_random), R_random a uniformly random policy's return"
-        if modes == {"random-normalised"} else f"mixed definitions across runs ({', '.join(sorted(modes))})"
+    scales = sorted({r.scale for runs in report.runs.values() for r in runs})
+    scaling = scales[0] if len(scales) == 1 else "differs between runs (" + "; ".join(scales) + ")"
+    all_runs = [r for runs in report.runs.values() for r in runs]
+    seeds = all_runs[0].eval_seeds
+    protocol = (
+        f"every evaluation plays the same {len(seeds)} episodes (reset seeds {seeds[0]}..{seeds[-1]}) for every "
+        "run, seed and method" if seeds else "evaluation episodes not recorded (runs made before the fixed protocol)"
     )
     out = [
-        f"Hitting time (H.T.): first env step at which scaled performance reaches {threshold:g}; "
-        f"\"> N\" means never within the budget N. Scaled performance = {scaling}.",
+        f"Scaled performance = {scaling}; {protocol}. Hitting time (H.T.): first env step at which scaled "
+        f"performance reaches {threshold:g}; \"> N\" means never within the budget N.",
         "",
         *lines,
     ]
+    if report.statistics:
+        out += [
+            "", "## IQM", "",
+            "Interquartile mean over seeds with a 95% stratified-bootstrap CI (Agarwal et al. 2021). Final: "
+            "scaled performance at the last evaluation; AUC: mean scaled performance over the whole run "
+            "(area under the curve / budget), which rewards reaching the expert sooner.",
+            "",
+            "| | " + " | ".join(m.label for m in s) + " |", "|---|" + "---|" * len(s),
+            "| IQM final score | " + " | ".join(report.statistics[m.label]["final"].text() for m in s) + " |",
+            "| IQM AUC | " + " | ".join(report.statistics[m.label]["auc"].text() for m in s) + " |",
+        ]
     if report.comparisons:
-        out += ["", "Comparisons with the GAIL baseline (per-seed hitting times; < 1 means faster than GAIL):", ""]
+        out += [
+            "", "## Probability of improvement", "",
+            "P(a random seed of the method scores above a random seed of the baseline; ties 1/2), with a 95% "
+            "stratified-bootstrap CI; 0.5 = no difference.",
+            "",
+            "| method vs baseline | on the final score | on the AUC |", "|---|---|---|",
+        ]
+        for c in report.comparisons:
+            out.append(f"| {c['method']} vs {c['baseline']} | {c['poi_final'].text(2)} | {c['poi_auc'].text(2)} |")
+        out += ["", "## Hitting times", "",
+                "Comparisons with the GAIL baseline (per-seed hitting times; < 1 means faster than GAIL):", ""]
         for c in report.comparisons:
             out.append(
                 f"- {c['method']} vs {c['baseline']}: hitting-time ratio (median / median) "
@@ -243,25 +337,41 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
 def render_csv(report: Report) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf)
+    poi = {c["method"]: c for c in report.comparisons}
     writer.writerow(
         ["method", "seeds", "budget", "hitting_time", "max_reward", "final_reward", "reached",
-         "median_hitting_time", "median_ci_low", "median_ci_high", "seed_hitting_times"]
+         "median_hitting_time", "median_ci_low", "median_ci_high", "seed_hitting_times",
+         "iqm_final", "iqm_final_low", "iqm_final_high", "iqm_auc", "iqm_auc_low", "iqm_auc_high",
+         "poi_final", "poi_final_low", "poi_final_high", "poi_auc", "poi_auc_low", "poi_auc_high",
+         "seed_final_scores", "seed_auc"]
     )
     for m in report.summaries:
+        st = report.statistics.get(m.label, {})
+        runs = report.runs.get(m.label, [])
+        estimates = [st.get("final"), st.get("auc")]
+        if m.label in poi:
+            estimates += [poi[m.label]["poi_final"], poi[m.label]["poi_auc"]]
+        cells = []
+        for e in estimates + [None] * (4 - len(estimates)):
+            cells += ["", "", ""] if e is None else [f"{e.value:.6f}", f"{e.low:.6f}", f"{e.high:.6f}"]
         writer.writerow(
             [m.label, m.seeds, f"{m.budget:.0f}", "" if m.hitting_time is None else f"{m.hitting_time:.0f}",
              f"{m.max_reward:.6f}", f"{m.final_reward:.6f}", m.reached, m.median_hitting_time,
-             m.median_interval[0], m.median_interval[1], ";".join(str(t) for t in m.seed_hitting_times)]
+             m.median_interval[0], m.median_interval[1], ";".join(str(t) for t in m.seed_hitting_times),
+             *cells, ";".join(f"{r.final:.6f}" for r in runs), ";".join(f"{r.auc:.6f}" for r in runs)]
         )
     return buf.getvalue()
 
 
 def write_report(root: str | Path, title: str | None = None, threshold: float = THRESHOLD) -> Report:
-    """Build the report for ``root`` and write table.md, table.csv and curves.png into it."""
-    from mixgail.experiments.plots import plot_curves
+    """Build the report for ``root`` and write table.md, table.csv, curves.png and profile.png
+    into it. Without ``title``, the one a previous report of ``root`` was given is kept."""
+    from mixgail.experiments.plots import plot_curves, plot_profiles
 
     root = Path(root)
     report = build_report(root, threshold)
+    if title is None:
+        title = _saved_title(root)
     heading = f"# {title}\n\n" if title else ""
     atomic_write_text(root / "table.md", heading + render_markdown(report, threshold))
     atomic_write_text(root / "table.csv", render_csv(report))
@@ -269,4 +379,15 @@ def write_report(root: str | Path, title: str | None = None, threshold: float = 
         {label: [(r.steps, r.scaled) for r in runs] for label, runs in report.runs.items()},
         root / "curves.png", threshold=threshold, title=title,
     )
+    plot_profiles({label: [r.final for r in runs] for label, runs in report.runs.items()}, root / "profile.png",
+                  title=title)
+    atomic_write_text(root / REPORT_META, json.dumps({"title": title or ""}, indent=2) + "\n")
     return report
+
+
+def _saved_title(root: Path) -> str | None:
+    try:
+        title = json.loads((root / REPORT_META).read_text()).get("title")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return title if isinstance(title, str) and title else None

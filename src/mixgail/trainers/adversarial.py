@@ -38,7 +38,7 @@ from mixgail.data.demonstrations import Demonstrations, check_fits_env
 from mixgail.data.rollout import RolloutState, collect_rollout
 from mixgail.envs.make import make_vec_env
 from mixgail.errors import MixgailError
-from mixgail.evaluation import evaluate
+from mixgail.evaluation import eval_protocol, evaluate
 from mixgail.logging import RunLogger
 from mixgail.nets.critic import MultiHeadCritic
 from mixgail.nets.discriminator import Discriminator
@@ -53,7 +53,7 @@ from mixgail.rewards.gail import (
 from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
 from mixgail.trainers.common import combine_advantages, head_advantages, policy_inputs
 from mixgail.trainers.config import AdversarialConfig
-from mixgail.trainers.scaling import PerformanceScale
+from mixgail.trainers.scaling import score_reference_for_run
 
 CHECKPOINT_KIND = "adversarial-run"
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -175,7 +175,10 @@ class AdversarialTrainer:
         # Initial states s0 for the conditional eta rule (eqs. 12-13): first observations of a
         # fixed set of episodes (reset only; the env is stepped in the rollout alone).
         self.initial_obs = self._initial_observations(64)
-        self.scale = PerformanceScale.for_run(config.env, expert, config.env_kwargs, seed=config.seed)
+        # One protocol per env (the same episodes for every seed and method) and one score
+        # scale per expert dataset: docs/evaluation.md.
+        self.protocol = eval_protocol(config.env, config.eval_episodes)
+        self.score_reference = score_reference_for_run(expert, self.protocol, config.env_kwargs, where=config.expert)
         self.logger: RunLogger | None = None
         self.elapsed = 0.0
 
@@ -350,11 +353,9 @@ class AdversarialTrainer:
         cfg = self.config
         while self.next_eval <= self.env_steps:
             self.next_eval += cfg.eval_every
-        result = evaluate(
-            cfg.env, self.policy, episodes=cfg.eval_episodes, seed=cfg.seed + 100_000, env_kwargs=cfg.env_kwargs
-        )
+        result = evaluate(cfg.env, self.policy, self.protocol, env_kwargs=cfg.env_kwargs)
         ret = float(result["return_mean"])
-        out = {"eval_return": ret, "scaled_performance": self.scale(ret)}
+        out = {"eval_return": ret, "scaled_performance": self.score_reference.scale(ret)}
         for key, value in result.items():
             if key != "return_mean" and isinstance(value, (int, float)):
                 out[f"eval/{key}"] = float(value)
@@ -364,7 +365,11 @@ class AdversarialTrainer:
         if self.out_dir is None or self.logger is not None:
             return
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        config = {**self.config.to_dict(), "performance_scale": self.scale.to_dict()}
+        config = {
+            **self.config.to_dict(),
+            "eval_seeds": list(self.protocol.seeds),
+            "score_reference": self.score_reference.to_dict(),
+        }
         atomic_write_text(self.out_dir / "config.json", json.dumps(config, indent=2) + "\n")
         self.logger = RunLogger(self.out_dir)
 

@@ -73,8 +73,9 @@ class BCConfig:
     """Initial log-std of the Gaussian actor."""
     eval_every: int = 1_000
     """Evaluate on the true reward every this many gradient steps."""
-    eval_episodes: int = 5
-    """Episodes per evaluation (deterministic policy)."""
+    eval_episodes: int = 10
+    """Episodes per evaluation (deterministic policy) from the env's fixed evaluation reset
+    seeds (docs/evaluation.md)."""
     torch_threads: int = 1
     """torch.set_num_threads for this run."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -116,7 +117,8 @@ def train_bc(
         The trained policy and the last progress row.
     """
     from mixgail.envs.make import make_vec_env, resolve_env_id
-    from mixgail.trainers.scaling import PerformanceScale
+    from mixgail.evaluation import eval_protocol
+    from mixgail.trainers.scaling import score_reference_for_run
 
     config.validate()
     config.env = resolve_env_id(config.env)
@@ -136,13 +138,15 @@ def train_bc(
         )  # fmt: skip
     finally:
         probe.close()
-    scale = PerformanceScale.for_run(config.env, expert, config.env_kwargs, seed=config.seed)
+    protocol = eval_protocol(config.env, config.eval_episodes)
+    reference = score_reference_for_run(expert, protocol, config.env_kwargs, where=config.expert)
 
     logger = None
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        write_config(out / "config.json", {**config.to_dict(), "performance_scale": scale.to_dict()})
+        write_config(out / "config.json", {**config.to_dict(), "eval_seeds": list(protocol.seeds),
+                                           "score_reference": reference.to_dict()})
         logger = RunLogger(out, columns=list(BC_COLUMNS))
 
     obs_norm, actions = prepare_bc_data(policy, expert)  # fits the normaliser on s_E
@@ -151,12 +155,9 @@ def train_bc(
     batches = minibatches(expert.num_pairs, config.batch_size, torch.Generator().manual_seed(config.seed))
 
     def evaluation() -> dict[str, float]:
-        result = evaluate(
-            config.env, policy, episodes=config.eval_episodes, seed=config.seed + 100_000,
-            env_kwargs=config.env_kwargs,
-        )  # fmt: skip
+        result = evaluate(config.env, policy, protocol, env_kwargs=config.env_kwargs)
         ret = float(result["return_mean"])
-        row = {"eval_return": ret, "scaled_performance": float(scale(ret))}
+        row = {"eval_return": ret, "scaled_performance": float(reference.scale(ret))}
         for key, value in result.items():
             if key != "return_mean" and isinstance(value, (int, float)) and not isinstance(value, bool):
                 row[f"eval/{key}"] = float(value)

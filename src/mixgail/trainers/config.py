@@ -97,8 +97,9 @@ class AdversarialConfig:
     """Entropy bonus lambda."""
     eval_every: int = 10_000
     """Evaluate on the true reward every this many env steps (never used for training)."""
-    eval_episodes: int = 5
-    """Episodes per evaluation (deterministic policy)."""
+    eval_episodes: int = 10
+    """Episodes per evaluation (deterministic policy), played from the env's fixed evaluation
+    reset seeds (the same for every seed and method; docs/evaluation.md)."""
     checkpoint_every: int = 10
     """Write a resumable checkpoint every this many iterations."""
     torch_threads: int = 1

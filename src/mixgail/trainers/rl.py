@@ -31,7 +31,7 @@ from mixgail.data.buffer import RolloutBatch
 from mixgail.data.rollout import RolloutState, collect_rollout
 from mixgail.envs.make import make_vec_env, resolve_env_id
 from mixgail.errors import MixgailError
-from mixgail.evaluation import evaluate
+from mixgail.evaluation import EVAL_SEED, EvalProtocol, evaluate
 from mixgail.logging import RunLogger
 from mixgail.nets.critic import MultiHeadCritic
 from mixgail.nets.mlp import activation_by_name
@@ -92,9 +92,10 @@ class ExpertConfig:
     """Evaluate every this many env steps (deterministic policy, true reward); 0: only at the end."""
     eval_episodes: int = 10
     """Episodes per evaluation."""
-    eval_seed: int = 1_000_000
-    """Seed of the evaluation episodes; the same for every training seed and every evaluation,
-    so that curves compare policies on the same start states."""
+    eval_seed: int = EVAL_SEED
+    """First reset seed of the evaluation episodes (one episode per seed, ``eval_seed`` ..
+    ``eval_seed + eval_episodes - 1``); the default is the env's evaluation protocol, shared
+    with ``mixgail train`` and the score references (docs/evaluation.md)."""
     checkpoint_every: int = 50_000
     """Save checkpoints/policy_<env_steps>.pt every this many env steps; 0: only the final policy."""
     torch_threads: int = 1
@@ -162,13 +163,13 @@ EXPERT_PRESETS: dict[str, dict[str, Any]] = {
     "RCCar-v0": {"num_envs": 16, "rollout_steps": 256},
     # Racing: 2000-step episodes; bigger batches and minibatches for throughput.
     "Racing-v0": {"num_envs": 32, "rollout_steps": 256, "ppo": {"minibatch_size": 1024},
-                  "eval_every": 100_000, "eval_episodes": 4},
+                  "eval_every": 100_000},
     # TORCS: 0.02 s steps, so gamma 0.99 looks only ~2 s ahead: PPO then learns to race flat
     # out and leaves the track at g-track-1's first hard corner every time (return ~150k at
     # 1-2M steps). 0.998 (~10 s) brakes for it: full 5,000-step episodes at 86-90% of the
     # scripted driver's return from 0.9M steps. 8 TORCS processes per run (4 per core here).
     "Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "gamma": 0.998,
-                 "eval_every": 100_000, "eval_episodes": 2},
+                 "eval_every": 100_000},
 }
 """Per-env tuned values applied by :meth:`ExpertConfig.for_env` (and so by ``mixgail expert``)."""
 
@@ -269,12 +270,15 @@ def _policy_step(config: ExpertConfig, run: _Run, batch: RolloutBatch) -> dict[s
     return stats
 
 
+def _protocol(config: ExpertConfig) -> EvalProtocol:
+    return EvalProtocol(resolve_env_id(config.env), config.eval_episodes, config.eval_seed)
+
+
 def _evaluate(config: ExpertConfig, policy: Policy) -> dict[str, float]:
     # A fixed evaluation seed (far from the training seeds): successive evaluations and all
     # training seeds see the same start states, so curves differ by policy, not by luck of the
     # draw (on Pendulum-v1, 10-episode sets drawn with different seeds differ by ~50 in mean).
-    result = evaluate(config.env, policy, config.eval_episodes, seed=config.eval_seed,
-                      env_kwargs=config.env_kwargs)
+    result = evaluate(config.env, policy, _protocol(config), env_kwargs=config.env_kwargs)
     stats = {
         "eval_return": result["return_mean"],
         "eval/return_std": result["return_std"],
@@ -322,7 +326,7 @@ def train_expert(config: ExpertConfig, out_dir: str | Path, resume: bool = False
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "checkpoints").mkdir(exist_ok=True)
         logger = RunLogger(out_dir, append=resume)
-        logger.write_config(config)
+        logger.write_config({**asdict(config), "eval_seeds": list(_protocol(config).seeds)})
         with logger:
             _train_loop(config, run, env, rollout, logger, out_dir)
     finally:

@@ -1,88 +1,49 @@
-"""Scaled performance: an evaluation return as a fraction of the expert's (1.0 = expert).
+"""The score scale of a run: the expert dataset's score reference, for the run's protocol.
 
-Paper (Section VI): evaluation return divided by the expert data's mean return. That ratio
-only means something when returns cannot be negative; for envs whose returns can be
-(Pendulum-v1, ...) the score is normalised against a uniformly random policy instead,
-
-    (R - R_random) / (R_expert - R_random),
-
-and the random policy's return is measured once per run and recorded in config.json.
-
-The built-in envs' true rewards are progress measures: RCCar-v0's sums to the fraction of the
-circuit covered (0..1), Racing-v0's TORCS-style progress is positive for any car that moves
-forward, and a random policy scores near 0 on both, so they use the paper's plain ratio.
+Scaled performance is ``(R - R_random) / (R_expert - R_random)`` on every env
+(docs/evaluation.md). The reference normally comes with the expert dataset
+(:mod:`mixgail.data.score_reference`); it is measured here instead when the dataset has none
+(made before references existed) or was measured on other evaluation episodes (a run with its
+own ``--eval-episodes``), provided the dataset's source can be re-run.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
 from typing import Any
 
-import numpy as np
-
 from mixgail.data.demonstrations import Demonstrations
+from mixgail.data.score_reference import ScoreReference, measure_score_reference, source_from_record
 from mixgail.errors import MixgailError
+from mixgail.evaluation import EvalProtocol
 
-RATIO_ENVS = ("mixgail/RCCar-v0", "mixgail/Racing-v0", "mixgail/Torcs-v0")
 
+def score_reference_for_run(
+    expert: Demonstrations, protocol: EvalProtocol, env_kwargs: dict[str, Any] | None = None, where: str = ""
+) -> ScoreReference:
+    """The reference a run on ``expert`` scores against, measured on ``protocol.seeds``.
 
-@dataclass(frozen=True)
-class PerformanceScale:
-    """``mode`` is "ratio" (R / R_expert) or "random-normalised"."""
-
-    mode: str
-    expert_return: float
-    random_return: float = 0.0
-
-    def __call__(self, ret: float) -> float:
-        if self.mode == "ratio":
-            return ret / self.expert_return
-        return (ret - self.random_return) / (self.expert_return - self.random_return)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def for_run(
-        cls, env_id: str, expert: Demonstrations, env_kwargs: dict[str, Any] | None = None,
-        seed: int = 0, episodes: int = 10,
-    ) -> PerformanceScale:
-        expert_return = float(expert.mean_return)  # finite: a dataset holds >= 1 episode
-        if env_id in RATIO_ENVS:
-            if expert_return <= 0:
-                raise MixgailError(f"the expert dataset's mean return is {expert_return:.4g}; it must be > 0")
-            return cls("ratio", expert_return)
-        random_return = random_policy_return(env_id, env_kwargs or {}, seed=seed, episodes=episodes)
-        if expert_return <= random_return:
+    Raises:
+        MixgailError: the dataset has no usable reference and its source cannot be re-run
+            (the message says how to add one).
+    """
+    name = where or "the expert dataset"
+    stored = expert.score_reference
+    subset = stored.restricted(protocol.seeds) if stored is not None else None
+    if subset is not None:  # the stored episodes, or some of them (a run with fewer --eval-episodes)
+        subset.check_usable(name)
+        return subset
+    sources = expert.sources
+    source = source_from_record(sources[0]) if len(sources) == 1 else None
+    if source is None:
+        if stored is not None:
             raise MixgailError(
-                f"the expert's mean return {expert_return:.4g} is not above a random policy's "
-                f"{random_return:.4g}; scaled performance would be meaningless"
+                f"{name}: its score reference was measured on {stored.episodes} evaluation episodes, this run "
+                f"evaluates {protocol.episodes}, and its source cannot be re-run; use --eval-episodes {stored.episodes}"
             )
-        return cls("random-normalised", expert_return, random_return)
-
-
-def random_policy_return(env_id: str, env_kwargs: dict[str, Any], seed: int, episodes: int) -> float:
-    """Mean true return of a uniformly random policy over ``episodes`` complete episodes."""
-    from mixgail.data.rollout import RolloutState, collect_rollout
-    from mixgail.envs.make import make_vec_env
-
-    env = make_vec_env(env_id, min(episodes, 8), **env_kwargs)
-    rng = np.random.default_rng(seed)
-    low, high = env.single_action_space.low, env.single_action_space.high
-
-    def driver(obs: np.ndarray) -> np.ndarray:
-        return rng.uniform(low, high, size=(len(obs), len(low))).astype(np.float32)
-
-    try:
-        state = RolloutState.start(env, seed=seed + 200_000)
-        returns: list[float] = []
-        for _ in range(10_000):
-            batch = collect_rollout(env, None, 64, state, driver=driver)
-            returns.extend(batch.episode_returns.tolist())
-            if len(returns) >= episodes:
-                break
-    finally:
-        env.close()
-    if not returns:
-        raise MixgailError(f"{env_id}: a random policy finished no episode; cannot normalise returns")
-    return float(np.mean(returns[:episodes]))
+        raise MixgailError(
+            f"{name} has no score reference and its source ({', '.join(sources)}) cannot be re-run; "
+            f"add one with: mixgail datasets add-reference {where or 'PATH'} --policy scripted|CHECKPOINT"
+        )
+    reference = measure_score_reference(expert.env_id, source, protocol.seeds, env_kwargs or expert.env_kwargs)
+    reference.check_usable(name)
+    return reference
