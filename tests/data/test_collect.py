@@ -110,7 +110,7 @@ def test_crashed_only_keeps_only_crashes() -> None:
 def test_a_source_that_never_crashes_hits_the_budget() -> None:
     env = make_vec_env(WALL_ID, 1)
     still = DemoSource(name="still", driver=lambda obs: np.zeros((obs.shape[0], 1), np.float32))
-    with pytest.raises(MixgailError, match=r"gave up after \d+ env steps: \d+ episodes finished, 0 crashed"):
+    with pytest.raises(MixgailError, match=r"gave up after \d+ env steps: \d+ episodes finished \(\d+ terminated, \d+ truncated\), 0 crashed"):
         collect_demonstrations(
             env, still, 100, "negative", seed=0, env_id=WALL_ID, crashed_only=True, max_env_steps=600
         )
@@ -175,3 +175,63 @@ def test_scripted_rccar_negatives_end_in_walls() -> None:
     assert complete and all(demos.terminated[demos.episode_slice(i).stop - 1] for i in complete)
     with pytest.raises(MixgailError, match="speed_scale must be 1.0"):
         collect("RCCar-v0", "scripted", 10, "negative", seed=1, speed_scale=1.5)
+
+
+FALL_ID = "mixgail-test/Fall-v0"
+
+
+class FallEnv(WallEnv):
+    """WallEnv that reports no crash flag at all: like Hopper-v5, a fall is just `terminated`."""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        obs, _ = super().reset(seed=seed, options=options)
+        return obs, {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, _ = super().step(action)
+        return obs, reward, terminated, truncated, {}
+
+
+if FALL_ID not in gym.registry:
+    gym.register(FALL_ID, entry_point=FallEnv, max_episode_steps=50)
+
+
+def test_a_termination_on_an_env_without_a_crash_flag_is_a_crash() -> None:
+    env = make_vec_env(FALL_ID, 2)
+    demos = collect_demonstrations(env, random_driver(5), 300, "negative", seed=0, env_id=FALL_ID, crashed_only=True)
+    env.close()
+    ends = [demos.terminated[demos.episode_slice(i)][-1] for i in range(demos.num_episodes)]
+    # Every kept episode terminated (fell) within the 50-step limit; only the cut one ends truncated.
+    assert all(ep.crashed and ep.length <= 50 for ep in demos.episodes)
+    assert all(ends[:-1]) and demos.crash_rate == 1.0
+    # Truncated episodes (time limit) never count as crashes.
+    env = make_vec_env(FALL_ID, 2)
+    every = collect_demonstrations(env, random_driver(5), 600, "negative", seed=0, env_id=FALL_ID)
+    env.close()
+    for i, ep in enumerate(every.episodes):
+        last = every.episode_slice(i).stop - 1
+        assert ep.crashed == bool(every.terminated[last]) or ep.cut
+
+
+def test_max_return_selects_low_return_episodes() -> None:
+    env = make_vec_env("Pendulum-v1", 2)
+    demos = collect_demonstrations(env, random_driver(2), 600, "negative", seed=0, env_id="Pendulum-v1",
+                                   max_return=-1200.0)
+    env.close()
+    assert demos.num_pairs == 600 and all(ep.episode_return < -1200.0 for ep in demos.episodes)
+
+
+def test_negative_criteria_that_cannot_be_met_say_why_quickly() -> None:
+    env = make_vec_env("Pendulum-v1", 2)
+    with pytest.raises(MixgailError, match="--crashed-only and --max-return"):
+        collect_demonstrations(env, random_driver(2), 100, "negative", seed=0, env_id="Pendulum-v1",
+                               crashed_only=True, max_return=-100.0)
+    # Pendulum never terminates: --crashed-only gives up after a few episodes, pointing at --max-return.
+    with pytest.raises(MixgailError, match="no episode terminated.*--max-return") as info:
+        collect_demonstrations(env, random_driver(2), 100, "negative", seed=0, env_id="Pendulum-v1", crashed_only=True)
+    assert "20 episodes finished" in str(info.value)
+    # A return no episode goes below: the budget, then the lowest return seen.
+    with pytest.raises(MixgailError, match="lowest return seen"):
+        collect_demonstrations(env, random_driver(2), 100, "negative", seed=0, env_id="Pendulum-v1",
+                               max_return=-1e6, max_env_steps=4000)
+    env.close()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import typer
 
 from mixgail.cli.app import app
@@ -32,7 +33,12 @@ def collect(
         1.0, "--speed-scale", help="Scripted driver on Racing-v0 only: multiply its target speed (>1: too fast)."
     ),
     crashed_only: bool = typer.Option(
-        False, "--crashed-only", help="Keep only episodes that end in a crash (negative demonstrations)."
+        False, "--crashed-only", help="Keep only episodes that end in a crash (negative demonstrations): the env's "
+        "crash flag where it reports one, otherwise terminating before the time limit."
+    ),
+    max_return: float | None = typer.Option(
+        None, "--max-return", help="Keep only episodes whose return is below this (negatives on envs that never "
+        "terminate, e.g. Pendulum-v1)."
     ),
     deterministic: bool = typer.Option(
         False, "--deterministic", help="Checkpoint only: act with the Gaussian mean instead of sampling."
@@ -45,19 +51,23 @@ def collect(
 ) -> None:
     """Collect exactly N state-action pairs with per-episode metadata into a dataset."""
     from mixgail.data.collect import collect as collect_pairs
-    from mixgail.data.demonstrations import save_demonstrations
+    from mixgail.data.demonstrations import episode_ends, save_demonstrations
 
     if out.exists() and not force:  # fail before spending time on collection
         raise MixgailError(f"{out} already exists (pass --force to overwrite)")
     demos = collect_pairs(
         env, policy, pairs, label, seed, noise=noise, speed_scale=speed_scale,
         deterministic=deterministic, crashed_only=crashed_only, num_envs=num_envs,
-        max_env_steps=max_env_steps,
+        max_env_steps=max_env_steps, max_return=max_return,
     )  # fmt: skip
     save_demonstrations(demos, out, force=force)
+    ends = episode_ends(demos)
+    returns = demos.episode_returns
     typer.echo(
-        f"wrote {out}: {demos.num_pairs} {demos.label} pairs, {demos.num_episodes} episodes, "
-        f"mean return {demos.mean_return:.4g}, crash rate {demos.crash_rate:.0%}"
+        f"wrote {out}: {demos.num_pairs} {demos.label} pairs, {demos.num_episodes} episodes "
+        f"({ends['terminated']} terminated, {ends['truncated']} truncated, {ends['crashed']} crashed), "
+        f"return mean {returns.mean():.4g} [min {returns.min():.4g}, median {np.median(returns):.4g}, "
+        f"max {returns.max():.4g}]"
     )
     if demos.score_reference is not None:
         typer.echo(_reference_line(demos.score_reference))

@@ -13,10 +13,14 @@ performance). Episodes still running in other sub-envs at that moment are droppe
 than one sub-env, "in order of finishing" slightly favours short episodes; use
 ``num_envs=1`` (the default) for an unbiased sample.
 
-Crashes. An episode crashed when it *terminated* and the env's final-step info reported a
-collision (``collision``, ``collisions`` or ``crashed`` > 0). ``crashed_only`` keeps only
-those episodes (negative demonstrations: drives that end in a wall); a budget of env steps
-guards against a source that never crashes.
+Crashes and failures (negative demonstrations). An episode crashed when it *terminated*
+and, for an env that reports a crash flag in its final-step info (``collision``,
+``collisions`` or ``crashed``), that flag is set; for an env without such a flag (Hopper-v5,
+any Gymnasium task) terminating before the time limit is the crash (Gymnasium's
+``terminated``, never ``truncated``). ``crashed_only`` keeps only those episodes.
+``max_return`` keeps the episodes whose return is below a threshold instead, for envs that
+never terminate (Pendulum-v1). A budget of env steps guards against a source that never
+meets the criterion, and the message says what was seen.
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ CRASH_INFO_KEYS = ("collision", "collisions", "crashed")
 """Final-step info keys that report a crash; any of them > 0 on a terminated step counts."""
 CHUNK_STEPS = 256
 """Steps per sub-env of each rollout call while collecting."""
+NO_TERMINATION_EPISODES = 20
+"""``crashed_only`` gives up when this many episodes finished and none terminated."""
 
 
 @dataclass(frozen=True)
@@ -93,14 +99,14 @@ def policy_source(
 
 
 def _crashed(terminated: bool, info: dict[str, np.ndarray], index: int) -> bool:
+    """The crash rule of the module docstring: the env's own flag where it reports one,
+    otherwise any termination (not a truncation)."""
     if not terminated:
         return False
-    for key in CRASH_INFO_KEYS:
-        if key in info:
-            value = info[key][index]
-            if np.isfinite(value) and value > 0:
-                return True
-    return False
+    flags = [info[key][index] for key in CRASH_INFO_KEYS if key in info and np.isfinite(info[key][index])]
+    if not flags:  # the env reports no crash flag for this episode: terminating is failing
+        return True
+    return any(value > 0 for value in flags)
 
 
 @dataclass
@@ -130,6 +136,7 @@ def collect_demonstrations(
     max_env_steps: int | None = None,
     env_kwargs: dict | None = None,
     progress: Callable[[int, int], None] | None = None,
+    max_return: float | None = None,
 ) -> Demonstrations:
     """Drive ``env`` with ``source`` until exactly ``num_pairs`` pairs are kept.
 
@@ -141,7 +148,8 @@ def collect_demonstrations(
         label: "expert" or "negative".
         seed: the collection seed (also recorded per episode).
         env_id: recorded as the dataset's env id.
-        crashed_only: keep only episodes that end in a crash.
+        crashed_only: keep only episodes that end in a crash (module docstring).
+        max_return: keep only episodes whose return is below this (not with crashed_only).
         max_env_steps: give up (MixgailError) after this many env steps summed over sub-envs;
             default ``20 * N + 100 * max_episode_steps`` (1000 when the env has no limit).
         env_kwargs: recorded with the dataset.
@@ -159,31 +167,48 @@ def collect_demonstrations(
         max_env_steps = 20 * num_pairs + 100 * spec_limit
     if max_env_steps < 1:
         raise MixgailError(f"--max-env-steps must be >= 1, got {max_env_steps}")
+    if crashed_only and max_return is not None:
+        raise MixgailError("--crashed-only and --max-return are two criteria for negatives: choose one")
+    if max_return is not None and not np.isfinite(max_return):
+        raise MixgailError(f"--max-return must be a finite number, got {max_return}")
 
     num_envs = env.num_envs
     state = RolloutState.start(env, seed=seed)
     pending: list[list[tuple[np.ndarray, ...]]] = [[] for _ in range(num_envs)]
     kept: list[_Episode] = []
     kept_pairs = 0
-    finished = crashes = 0
+    finished = crashes = terminations = 0
+    lowest = np.inf
     while kept_pairs < num_pairs:
-        if state.env_steps >= max_env_steps:
-            what = "crashed episodes" if crashed_only else "episodes"
-            hint = (
-                "; the source rarely crashes: add --noise (or --speed-scale on Racing-v0), use a less trained "
-                "checkpoint, or raise --max-env-steps"
-                if crashed_only
-                else "; raise --max-env-steps"
-            )
+        # An env that ends no episode early cannot give crashes: say so after a few episodes
+        # instead of spending the whole budget.
+        never_ends = crashed_only and finished >= NO_TERMINATION_EPISODES and terminations == 0
+        if state.env_steps >= max_env_steps or never_ends:
+            if crashed_only:
+                what = "crashed episodes"
+                hint = (
+                    "; the source rarely crashes: add --noise (or --speed-scale on Racing-v0), use a less trained "
+                    "checkpoint, or raise --max-env-steps"
+                    if terminations
+                    else "; no episode terminated (this env may never end an episode early): use --max-return R"
+                )
+            elif max_return is not None:
+                what = f"episodes with return < {max_return:g}"
+                hint = f" (lowest return seen {lowest:.4g}); raise --max-return or use a worse source"
+            else:
+                what, hint = "episodes", "; raise --max-env-steps"
             raise MixgailError(
-                f"gave up after {state.env_steps} env steps: {finished} episodes finished, "
-                f"{crashes} crashed, {what} hold only {kept_pairs} of {num_pairs} pairs{hint}"
+                f"gave up after {state.env_steps} env steps: {finished} episodes finished ({terminations} "
+                f"terminated, {finished - terminations} truncated), {crashes} crashed, {what} hold only "
+                f"{kept_pairs} of {num_pairs} pairs{hint}"
             )
         batch = collect_rollout(
             env, source.policy, CHUNK_STEPS, state, driver=source.driver, update_normalizer=False
         )
+        # An env may end an episode terminated *and* truncated (a fall on the time limit's
+        # last step): the termination is what happened, and a dataset stores one of the two.
         columns = (batch.obs, batch.env_actions, batch.next_obs, batch.rewards["env"],
-                   batch.terminated, batch.truncated)  # fmt: skip
+                   batch.terminated, batch.truncated & ~batch.terminated)  # fmt: skip
         start = np.zeros(num_envs, dtype=np.int64)
         # Finished episodes are listed by step, then sub-env: the order of np.argwhere.
         for k, (t, b) in enumerate(np.argwhere(batch.ended)):
@@ -202,7 +227,11 @@ def collect_demonstrations(
             )
             finished += 1
             crashes += episode.crashed
+            terminations += bool(batch.terminated[t, b])
+            lowest = min(lowest, episode.episode_return)
             if crashed_only and not episode.crashed:
+                continue
+            if max_return is not None and not episode.episode_return < max_return:
                 continue
             kept.append(episode)
             kept_pairs += episode.length
@@ -353,6 +382,7 @@ def collect(
     progress: Callable[[int, int], None] | None = None,
     env_kwargs: dict | None = None,
     score_reference: bool = True,
+    max_return: float | None = None,
 ) -> Demonstrations:
     """What ``mixgail collect`` does before saving: make the env and the source, collect.
 
@@ -374,7 +404,7 @@ def collect(
         source = make_source(env, env_id, policy, noise, speed_scale, deterministic, seed)
         demos = collect_demonstrations(
             env, source, num_pairs, label, seed, env_id, crashed_only, max_env_steps,
-            env_kwargs=env_kwargs, progress=progress,
+            env_kwargs=env_kwargs, progress=progress, max_return=max_return,
         )  # fmt: skip
     finally:
         env.close()

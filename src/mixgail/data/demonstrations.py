@@ -58,7 +58,8 @@ class EpisodeInfo:
     length: int
     """Steps of the complete episode (>= the pairs stored for it)."""
     crashed: bool
-    """The episode ended in a crash (terminated with a collision reported in ``info``)."""
+    """The episode ended in a crash: terminated, with the env's crash flag set where it reports one
+    (see :mod:`mixgail.data.collect`)."""
     source: str
     """The policy that drove, e.g. ``scripted(noise=0.3, speed_scale=1.0)`` or
     ``checkpoint(path=..., env_steps=20000)``."""
@@ -580,6 +581,17 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
     return destination
 
 
+def episode_ends(demos: Demonstrations) -> dict[str, int]:
+    """How the dataset's episodes ended: ``terminated`` (the env ended them), ``truncated``
+    (time limit, or cut by collection), ``crashed`` (terminated in a crash)."""
+    last = demos._episode_starts()[1:] - 1
+    return {
+        "terminated": int(np.count_nonzero(demos.terminated[last])),
+        "truncated": int(np.count_nonzero(demos.truncated[last])),
+        "crashed": int(sum(ep.crashed for ep in demos.episodes)),
+    }
+
+
 def summarize(demos: Demonstrations) -> Mapping[str, Any]:
     """The figures ``mixgail datasets info`` prints, as a flat dict."""
     returns = demos.episode_returns
@@ -593,8 +605,10 @@ def summarize(demos: Demonstrations) -> Mapping[str, Any]:
         "action shape": demos.action_shape,
         "mean return": float(returns.mean()),
         "min return": float(returns.min()),
+        "median return": float(np.median(returns)),
         "max return": float(returns.max()),
         "mean length": demos.mean_length,
+        **{f"{k} episodes": v for k, v in episode_ends(demos).items()},
         "crash rate": demos.crash_rate,
         "sources": ", ".join(demos.sources),
         "created by": demos.created_by,

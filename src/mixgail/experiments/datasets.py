@@ -1,12 +1,14 @@
 """The demonstration data of an experiment, made once and shared by all its runs.
 
 - Expert data: the env's scripted driver (the stand-in for the paper's human driver and PPO
-  expert) for the built-in envs, or a given expert policy checkpoint.
-- Negative data, as the paper makes it: drives of an *under-trained* policy that end in a
-  crash. A short PPO run on the true reward writes checkpoints; each is evaluated, and the
-  one that gets furthest while still crashing in most episodes is kept (it crashes where the
-  task is hard, e.g. in corners, which is what CoR should learn to avoid). Only its episodes
-  that end in a crash are kept (``crashed_only``).
+  expert) for the built-in envs; for any other env a PPO expert trained on the true reward
+  (``EXPERT_TRAIN_STEPS``; its best-evaluated policy, driven deterministically), as the
+  paper's TORCS expert.
+- Negative data, as the paper makes it: drives of an *under-trained* policy that fail. A
+  short PPO run on the true reward writes checkpoints; each is evaluated, and the one that
+  gets furthest while still failing in most episodes is kept (it fails where the task is
+  hard, e.g. in corners, which is what CoR should learn to avoid). Only its failing episodes
+  are kept: crashes (``crashed_only``) or, per ``NEGATIVE_CRITERION``, a low return.
 
 Everything lands in ``DIR/data``; files that exist are reused, so sweeps and reruns share
 them. ``DIR/data/negative_source.json`` records which checkpoint made the negatives and why.
@@ -40,6 +42,25 @@ def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, polic
     return path
 
 
+def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict | None = None) -> str:
+    """``scripted`` for the built-in envs; otherwise the best policy of a PPO expert trained
+    once into ``data_dir/expert_ppo`` (reused, and resumed if it was interrupted)."""
+    from mixgail.experiments.presets import EXPERT_TRAIN_STEPS
+    from mixgail.trainers.rl import ExpertConfig, train_expert
+
+    if env.startswith("mixgail/"):
+        return "scripted"
+    run = data_dir / "expert_ppo"
+    best = run / "policy_best.pt"
+    if (run / "policy.pt").exists() and best.exists():
+        return str(best)
+    steps = EXPERT_TRAIN_STEPS.get(env, 1_000_000)
+    log(f"training a PPO expert on {env} for {steps:,} steps (it makes the expert demonstrations)")
+    config = ExpertConfig.for_env(env, algo="ppo", steps=steps, seed=1000, env_kwargs=dict(env_kwargs or {}))
+    train_expert(config, run, resume=(run / "state.pt").exists())
+    return str(best)
+
+
 def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000, log: Log = print,
                     env_kwargs: dict | None = None) -> Path:
     """An under-trained policy checkpoint that crashes (made once; see the module doc)."""
@@ -66,15 +87,16 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
         policy = Policy.load(ckpt, env_id=env)
         # Choosing the source is not scoring: its own 8 start states, not the evaluation ones.
         result = evaluate(env, policy, range(seed + 1, seed + 9), env_kwargs=env_kwargs)
-        crash = _crash_rate(result)
+        crash = _failure_rate(env, result)
         candidates.append({"checkpoint": str(ckpt), "return_mean": float(result["return_mean"]), "crash_rate": crash})
     if not candidates:
         raise MixgailError(f"{run}: the PPO run wrote no checkpoints")
     crashing = [c for c in candidates if c["crash_rate"] >= 0.5]
     chosen = max(crashing, key=lambda c: c["return_mean"]) if crashing else candidates[0]
     reason = (
-        "the furthest-driving checkpoint that still crashes in >= 50% of its evaluation episodes"
-        if crashing else "no checkpoint crashed in >= 50% of episodes; the earliest one was taken"
+        "the furthest-driving checkpoint that still fails (crash_rate: crashes or the env's negative criterion) "
+        "in >= 50% of its evaluation episodes"
+        if crashing else "no checkpoint failed in >= 50% of episodes; the earliest one was taken"
     )
     atomic_write_text(record, json.dumps({**chosen, "reason": reason, "candidates": candidates}, indent=2) + "\n")
     log(f"negative source: {Path(chosen['checkpoint']).name} (return {chosen['return_mean']:.3f}, "
@@ -82,25 +104,37 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     return Path(chosen["checkpoint"])
 
 
-def _crash_rate(result: dict) -> float:
-    """Fraction of evaluation episodes that crashed, from whichever key the env reports."""
+def _failure_rate(env: str, result: dict) -> float:
+    """Fraction of evaluation episodes that failed: a return below the env's ``max_return``
+    criterion, else a crash from whichever key the env reports, else (no crash flag) an
+    episode that ended before the time limit."""
+    from mixgail.data.collect import _episode_limit
+    from mixgail.experiments.presets import NEGATIVE_CRITERION
+
+    criterion = NEGATIVE_CRITERION.get(env, {})
+    if "max_return" in criterion:
+        return float(np.mean(np.asarray(result["returns"]) < criterion["max_return"]))
     for key in ("crash_rate", "crashed_mean", "collision_mean"):
         if key in result:
             return float(result[key])
     if "collisions_mean" in result:  # a count per episode (Racing-v0)
         return float(np.mean(np.asarray(result.get("collisions", [result["collisions_mean"]])) > 0))
-    return 0.0
+    return float(np.mean(np.asarray(result["lengths"]) < _episode_limit(env)))
 
 
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,
                      log: Log = print, env_kwargs: dict | None = None) -> Path:
-    """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from crashing drives."""
+    """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from failing drives."""
+    from mixgail.experiments.presets import NEGATIVE_CRITERION
+
     path = data_dir / f"negative_{pairs}"
     if not path.exists():
         source = negative_source(env, data_dir, train_steps, log=log, env_kwargs=env_kwargs)
-        log(f"collecting {pairs:,} negative pairs (crashed episodes only) from {source.name}")
-        demos = collect(env, str(source), pairs, "negative", seed=seed, crashed_only=True, num_envs=8,
-                        env_kwargs=env_kwargs)
+        criterion = NEGATIVE_CRITERION.get(env, {"crashed_only": True})
+        what = "crashed episodes only" if criterion.get("crashed_only") else f"episodes with {criterion}"
+        log(f"collecting {pairs:,} negative pairs ({what}) from {source.name}")
+        demos = collect(env, str(source), pairs, "negative", seed=seed, num_envs=8, env_kwargs=env_kwargs,
+                        **criterion)
         save_demonstrations(demos, path)
     return path
 

@@ -37,7 +37,10 @@ ENV_BASE_PAIRS = {
     "mixgail/Torcs-v0": 12_200,
 }
 
-DEFAULT_STEPS = {"mixgail/RCCar-v0": 200_000, "mixgail/Racing-v0": 1_000_000, "mixgail/Torcs-v0": 1_000_000}
+DEFAULT_STEPS = {
+    "mixgail/RCCar-v0": 200_000, "mixgail/Racing-v0": 1_000_000, "mixgail/Torcs-v0": 1_000_000,
+    "Pendulum-v1": 500_000, "Hopper-v5": 1_000_000,
+}
 """Env-step budget per run when ``--steps`` is not given."""
 
 DEFAULT_TRAIN = {
@@ -140,5 +143,21 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
     return Preset(name=name, title=f"{title} on {env}", env=env, methods=methods, steps=budget,
                   env_kwargs=dict(env_kwargs or {}))
 
-NEGATIVE_TRAIN_STEPS = {"mixgail/RCCar-v0": 60_000, "mixgail/Racing-v0": 300_000, "mixgail/Torcs-v0": 300_000}
+NEGATIVE_TRAIN_STEPS = {
+    "mixgail/RCCar-v0": 60_000, "mixgail/Racing-v0": 300_000, "mixgail/Torcs-v0": 300_000, "Pendulum-v1": 100_000,
+    "Hopper-v5": 300_000,
+}
 """Budget of the short PPO run whose under-trained checkpoints drive the negative demos."""
+
+EXPERT_TRAIN_STEPS = {"Pendulum-v1": 300_000, "Hopper-v5": 1_000_000}
+"""Envs without a scripted driver: the budget of the PPO expert (``mixgail expert``'s preset
+for the env) whose best-evaluated policy makes the expert data, as the paper's TORCS expert."""
+
+NEGATIVE_CRITERION: dict[str, dict[str, Any]] = {
+    # Pendulum never ends an episode early, so a failure is a low return: the swing-up
+    # expert scores about -150 on the evaluation episodes and uniform random torques about
+    # -1,200; below -700 the pendulum spends most of the episode away from upright.
+    "Pendulum-v1": {"max_return": -700.0},
+}
+"""How negative episodes are selected per env (default ``crashed_only``: a crash, or any
+termination before the time limit on envs that report no crash flag)."""

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from mixgail.errors import MixgailError
-from mixgail.experiments.datasets import describe, expert_dataset, negative_dataset
+from mixgail.experiments.datasets import describe, expert_dataset, expert_source, negative_dataset
 from mixgail.experiments.presets import DEFAULT_TRAIN, NEGATIVE_TRAIN_STEPS, Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
@@ -26,10 +26,12 @@ def prepare_data(preset: Preset, out: Path, log: Callable[[str], None] = print) 
     data_dir = out / "data"
     data_dir.mkdir(parents=True, exist_ok=True)
     paths: dict[tuple[str, int], Path] = {}
+    source = expert_source(preset.env, data_dir, log=log, env_kwargs=preset.env_kwargs)
     for method in preset.methods:
         key = ("expert", method.expert_pairs)
         if key not in paths:
-            paths[key] = expert_dataset(preset.env, method.expert_pairs, data_dir, log=log, env_kwargs=preset.env_kwargs)
+            paths[key] = expert_dataset(preset.env, method.expert_pairs, data_dir, policy=source, log=log,
+                                        env_kwargs=preset.env_kwargs)
         if method.negative_pairs:
             key = ("negative", method.negative_pairs)
             if key not in paths:
