@@ -8,6 +8,11 @@ with ``center = (high + low) / 2`` and ``half_range = (high - low) / 2`` (dimens
 infinite bound use center 0 and half range 1, and are not clipped). Samples are stored
 *unclipped* in actor space, because that is what the Gaussian's log-prob is defined on;
 clipping happens only on the way to the env.
+
+:meth:`Policy.forward` is that whole deterministic path in torch (raw obs -> normaliser ->
+actor mean -> bounds), and :meth:`Policy.predict` wraps it for numpy, one observation or a
+batch, as stable-baselines3's ``predict`` does. To take a policy outside mixgail (ONNX,
+TorchScript) see :mod:`mixgail.nets.export`.
 """
 
 from __future__ import annotations
@@ -74,6 +79,23 @@ class ActionScaler:
         return ((env_actions - self.center) / self.half_range).astype(np.float32, copy=False)
 
 
+class ActionBounds(nn.Module):
+    """:meth:`ActionScaler.to_env` in torch: actor-space actions (B, A) -> env actions (B, A).
+
+    The bounds are buffers so that they move with the module into an exported graph; they are
+    not persistent (not in ``state_dict``), because they are derived from the policy's config.
+    """
+
+    def __init__(self, scaler: ActionScaler) -> None:
+        super().__init__()
+        for name in ("center", "half_range", "low", "high"):
+            self.register_buffer(name, torch.from_numpy(getattr(scaler, name).copy()), persistent=False)
+
+    def forward(self, actions: torch.Tensor) -> torch.Tensor:
+        """``clip(center + half_range * actions, low, high)``, float32 (B, A) -> (B, A)."""
+        return torch.clamp(self.center + self.half_range * actions, self.low, self.high)
+
+
 class Policy(nn.Module):
     """Normaliser + :class:`GaussianActor` + action bounds, tied to one env id.
 
@@ -83,6 +105,7 @@ class Policy(nn.Module):
         normalizer: running observation statistics (update it from rollouts; frozen at eval).
         actor: the Gaussian actor (operates on normalised obs, actor-space actions).
         scaler: the actor-space <-> env-scale action map.
+        bounds: the same map to env scale as a torch module (used by :meth:`forward`).
     """
 
     def __init__(
@@ -111,6 +134,7 @@ class Policy(nn.Module):
             raise MixgailError(
                 f"action bounds have shape {self.scaler.low.shape}, expected ({self.act_dim},)"
             )
+        self.bounds = ActionBounds(self.scaler)
         self.normalizer = RunningNormalizer(self.obs_dim, clip=obs_clip)
         self.actor = GaussianActor(
             self.obs_dim, self.act_dim, self.hidden, log_std_init, activation_by_name(activation)
@@ -141,13 +165,61 @@ class Policy(nn.Module):
         )
 
     # ----------------------------------------------------------------- acting
-    def _obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Deterministic env actions: raw obs (B, obs_dim) float32 -> (B, act_dim) float32.
+
+        Normaliser, actor mean and action bounds in one torch graph; equals
+        ``act(obs, deterministic=True)``. Autograd records it unless called under no_grad.
+        """
+        return self.bounds(self.actor.mean_net(self.normalizer(obs)))
+
+    def predict(
+        self,
+        obs: np.ndarray,
+        deterministic: bool = True,
+        *,
+        state: Any = None,
+        episode_start: Any = None,
+        generator: torch.Generator | None = None,
+    ) -> tuple[np.ndarray, None]:
+        """Env actions for one raw observation or a batch, like stable-baselines3's ``predict``.
+
+        Args:
+            obs: (obs_dim,) for one observation or (B, obs_dim) for a batch (array-like).
+            deterministic: the Gaussian mean (default); False samples, as :meth:`act` does.
+            state, episode_start: accepted for SB3 callers (``evaluate_policy`` passes them);
+                the policy is not recurrent, so they are ignored.
+            generator: torch RNG for sampling (default: torch's global RNG).
+
+        Returns:
+            ``(actions, None)``: actions float32 of shape (act_dim,) or (B, act_dim), clipped to
+            the bounds; None is the (absent) recurrent state.
+        """
         obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim not in (1, 2) or obs.shape[-1] != self.obs_dim:
+            raise MixgailError(
+                f"observation of shape {obs.shape} does not fit the policy: expected "
+                f"({self.obs_dim},) or (B, {self.obs_dim})"
+            )
+        batch = obs.reshape(-1, self.obs_dim)
+        if deterministic:
+            with torch.inference_mode():
+                actions = self(self._obs_batch(batch)).numpy()
+        else:
+            actions = self.act(batch, generator=generator)
+        return actions.reshape(obs.shape[:-1] + (self.act_dim,)), None
+
+    def _obs_batch(self, obs: np.ndarray) -> torch.Tensor:
+        """Raw observations (B, obs_dim) as a float32 tensor (shape checked)."""
+        obs = np.ascontiguousarray(obs, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise MixgailError(
                 f"observations of shape {obs.shape} do not fit the policy (B, {self.obs_dim})"
             )
-        return self.normalizer(torch.from_numpy(obs))
+        return torch.from_numpy(obs)
+
+    def _obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
+        return self.normalizer(self._obs_batch(obs))
 
     def sample(
         self, obs: np.ndarray, generator: torch.Generator | None = None
