@@ -1,0 +1,102 @@
+"""`mixgail export` through mixgail.cli.main: both formats reproduce Policy.act, and the bad
+inputs (not a policy, unknown format, existing --out) give one error line and write nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mixgail.checkpoint import save_checkpoint
+from mixgail.cli import main
+from mixgail.nets.export import check_observations, load_exported
+from mixgail.nets.policy import Policy
+
+
+def export(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    code = main(["export", *args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+@pytest.fixture
+def policy_ckpt(tmp_path: Path) -> tuple[Policy, Path]:
+    torch.manual_seed(0)
+    policy = Policy("mixgail/RCCar-v0", 20, 1, [-1.0], [1.0], hidden=(16, 16))
+    policy.normalizer.update(np.random.default_rng(0).uniform(0.0, 1.0, size=(100, 20)))
+    path = tmp_path / "policy.pt"
+    policy.save(path)
+    return policy, path
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_export_writes_a_file_that_acts_like_the_policy(
+    fmt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], policy_ckpt: tuple[Policy, Path]
+) -> None:
+    if fmt == "onnx":
+        pytest.importorskip("onnxruntime")
+    policy, ckpt = policy_ckpt
+    out = tmp_path / f"policy.{fmt}"
+    code, stdout, err = export(capsys, "--policy", str(ckpt), "--format", fmt, "--out", str(out))
+    assert code == 0, err
+    assert f"wrote {out}: {fmt}, mixgail/RCCar-v0 policy" in stdout and "(B, 20)" in stdout
+    obs = check_observations(policy, n=9)
+    np.testing.assert_allclose(load_exported(out, fmt)(obs), policy.act(obs, deterministic=True),
+                               rtol=0, atol=1e-5)  # fmt: skip
+
+
+def _assert_one_line_error(code: int, err: str, fragment: str) -> None:
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1 and lines[0].startswith("error: ") and fragment in lines[0], err
+
+
+def _not_a_policy(tmp_path: Path, what: str) -> Path:
+    path = tmp_path / f"{what}.pt"
+    if what == "plain-dict":  # torch.save of a dict without the mixgail marker and kind
+        torch.save({"state_dict": {"w": torch.zeros(2)}}, path)
+    elif what == "other-kind":
+        save_checkpoint(path, {"kind": "expert_state"})
+    else:
+        path.write_bytes(np.random.default_rng(0).bytes(512))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("what", "fragment"),
+    [("plain-dict", "is not a mixgail checkpoint"),
+     ("other-kind", "expected a 'policy' checkpoint"),
+     ("random", "corrupt or truncated")],
+)  # fmt: skip
+def test_a_non_policy_checkpoint_is_one_error_line(
+    what: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "policy.pt"
+    code, _, err = export(capsys, "--policy", str(_not_a_policy(tmp_path, what)), "--format",
+                          "torchscript", "--out", str(out))  # fmt: skip
+    _assert_one_line_error(code, err, fragment)
+    assert not out.exists()
+
+
+def test_an_unknown_format_is_one_error_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], policy_ckpt: tuple[Policy, Path]
+) -> None:
+    out = tmp_path / "policy.tflite"
+    code, _, err = export(capsys, "--policy", str(policy_ckpt[1]), "--format", "tflite", "--out", str(out))
+    _assert_one_line_error(code, err, "unknown export format 'tflite'; choose one of onnx, torchscript")
+    assert not out.exists()
+
+
+def test_an_existing_out_needs_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], policy_ckpt: tuple[Policy, Path]
+) -> None:
+    out = tmp_path / "policy.ts"
+    out.write_bytes(b"an earlier export")
+    args = ["--policy", str(policy_ckpt[1]), "--format", "torchscript", "--out", str(out)]
+    code, _, err = export(capsys, *args)
+    _assert_one_line_error(code, err, "already exists (pass --force to overwrite)")
+    assert out.read_bytes() == b"an earlier export"
+    code, _, err = export(capsys, *args, "--force")
+    assert code == 0, err
+    assert load_exported(out, "torchscript")(np.zeros((1, 20), np.float32)).shape == (1, 1)
