@@ -3,6 +3,7 @@ to Policy.act(obs, deterministic=True), the normaliser's clip and the action bou
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -130,3 +131,14 @@ def test_export_refuses_an_unknown_format_and_an_existing_file(policy: Policy, t
     assert out.read_bytes() == b"keep me"
     export_policy(policy, out, "torchscript", force=True)
     _assert_runs_like_act(policy, out, "torchscript")
+
+
+def test_onnx_without_its_packages(policy: Policy, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("onnx")
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # import onnxruntime now fails
+    result = export_policy(policy, tmp_path / "unchecked.onnx", "onnx")
+    assert result.max_error is None and result.path.is_file()  # written, but not checked
+    monkeypatch.setitem(sys.modules, "onnx", None)
+    with pytest.raises(MixgailError, match="ONNX export needs the onnx package"):
+        export_policy(policy, tmp_path / "policy.onnx", "onnx")
+    assert not (tmp_path / "policy.onnx").exists()

@@ -115,6 +115,17 @@ _WRITERS: dict[str, Callable[[FrozenPolicy, Path], None]] = {
 }
 
 
+def _require_writer(fmt: str) -> None:
+    if fmt == "onnx":
+        try:  # torch's ONNX exporter builds the file with the onnx package
+            import onnx  # noqa: F401
+        except ImportError:
+            raise MixgailError(
+                "ONNX export needs the onnx package: pip install onnx onnxruntime "
+                "(or the 'export' extra)"
+            ) from None
+
+
 def load_exported(path: str | os.PathLike, fmt: str) -> Callable[[np.ndarray], np.ndarray]:
     """Load an exported file as a function: raw obs (B, obs_dim) float32 -> actions (B, act_dim).
 
@@ -178,11 +189,12 @@ def export_policy(
     atomically.
 
     Raises:
-        MixgailError: unknown format, or ``out`` exists and ``force`` is False (nothing is
-            written in either case).
+        MixgailError: unknown format, ONNX without the onnx package, or ``out`` exists and
+            ``force`` is False (nothing is written in any of these cases).
         RuntimeError: the exported file does not reproduce ``Policy.act`` (a bug).
     """
     fmt = check_format(fmt)
+    _require_writer(fmt)
     out = Path(out)
     if out.exists() and not force:
         raise MixgailError(f"{out} already exists (pass --force to overwrite)")
