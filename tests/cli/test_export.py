@@ -58,6 +58,13 @@ def _not_a_policy(tmp_path: Path, what: str) -> Path:
         torch.save({"state_dict": {"w": torch.zeros(2)}}, path)
     elif what == "other-kind":
         save_checkpoint(path, {"kind": "expert_state"})
+    elif what == "pickled-code":  # unpickling it would call Path.touch: weights-only refuses
+
+        class Payload:
+            def __reduce__(self) -> tuple:
+                return Path.touch, (tmp_path / "code-ran",)
+
+        save_checkpoint(path, {"kind": "policy", "config": Payload()})
     else:
         path.write_bytes(np.random.default_rng(0).bytes(512))
     return path
@@ -67,7 +74,8 @@ def _not_a_policy(tmp_path: Path, what: str) -> Path:
     ("what", "fragment"),
     [("plain-dict", "is not a mixgail checkpoint"),
      ("other-kind", "expected a 'policy' checkpoint"),
-     ("random", "corrupt or truncated")],
+     ("random", "corrupt or truncated"),
+     ("pickled-code", "Weights only load failed")],
 )  # fmt: skip
 def test_a_non_policy_checkpoint_is_one_error_line(
     what: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -76,7 +84,7 @@ def test_a_non_policy_checkpoint_is_one_error_line(
     code, _, err = export(capsys, "--policy", str(_not_a_policy(tmp_path, what)), "--format",
                           "torchscript", "--out", str(out))  # fmt: skip
     _assert_one_line_error(code, err, fragment)
-    assert not out.exists()
+    assert not out.exists() and not (tmp_path / "code-ran").exists()
 
 
 def test_an_unknown_format_is_one_error_line(
