@@ -72,7 +72,8 @@ def measure(policy: Policy, name: str, calls: int, warmup: int, tmp: Path) -> li
     """The three runtimes' latencies for one policy (rows of the result table)."""
     obs = check_observations(policy, n=calls, seed=1)
     runners: dict[str, Callable[[np.ndarray], object]] = {"eager Policy.predict": lambda o: policy.predict(o)}
-    errors: dict[str, float | None] = {"eager Policy.predict": 0.0}
+    eager_error = np.abs(policy.predict(obs)[0] - policy.act(obs, deterministic=True)).max()
+    errors: dict[str, float | None] = {"eager Policy.predict": float(eager_error)}
     for fmt, label in (("torchscript", "torchscript"), ("onnx", "onnxruntime")):
         result = export_policy(policy, tmp / f"{name}.{fmt}", fmt, force=True)
         run = load_exported(result.path, fmt)
