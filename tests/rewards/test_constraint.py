@@ -238,3 +238,15 @@ def test_a_call_keeps_torchs_thread_count() -> None:
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(before)
+
+
+def test_centred_cor_is_zero_at_equal_distance():
+    # --cor-offset 0.5 centres the term: a state as near to the expert set as to the negative
+    # set gets 0, nearer the expert a bonus, nearer the negatives a penalty.
+    from mixgail.rewards.constraint import constraint_reward
+
+    expert, negative = np.array([[0.0, 0.0], [0.0, 2.0]]), np.array([[2.0, 0.0], [2.0, 2.0]])
+    states = np.array([[1.0, 1.0], [1.0, 0.0], [0.2, 1.0], [1.8, 1.0]])
+    centred = constraint_reward(states, expert, negative, alpha=1.0) - 0.5
+    assert centred[0] == pytest.approx(0.0, abs=1e-6) and centred[1] == pytest.approx(0.0, abs=1e-6)
+    assert centred[2] > 0 > centred[3]

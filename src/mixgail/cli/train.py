@@ -195,6 +195,10 @@ def train(
     cor_offset: float | None = typer.Option(
         None, "--cor-offset", help="Subtracted from CoR in the reward (0: paper; 0.5: no survival bonus)."
     ),
+    absorbing: bool | None = typer.Option(
+        None, "--absorbing/--no-absorbing",
+        help="DAC absorbing states for the discriminator term (docs/rewards.md; default off, the paper's GAIL).",
+    ),
     num_envs: int | None = typer.Option(None, "--num-envs", help="Parallel sub-envs of the batched env."),
     rollout_steps: int | None = typer.Option(None, "--rollout-steps", help="Steps per sub-env per iteration."),
     eval_every: int | None = typer.Option(None, "--eval-every", help="Evaluate every this many env steps."),
@@ -206,7 +210,7 @@ def train(
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
     extra = {
         "reward_form": reward_form, "cor_form": cor_form, "cor_method": cor_method,
-        "cor_offset": cor_offset, "num_envs": num_envs,
+        "cor_offset": cor_offset, "absorbing": absorbing, "num_envs": num_envs,
         "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
         "torch_threads": threads, "label": label, "gamma": gamma,
     }  # fmt: skip

@@ -31,16 +31,22 @@ class Discriminator(nn.Module):
         obs_dim: state size D.
         act_dim: action size A.
         hidden: hidden layer widths.
+        absorbing: also learn the absorbing state of DAC (Kostrikov et al. 2019; docs/rewards.md):
+            the input gains an indicator column, 0 for every real (s, a) and 1 for the
+            absorbing state, whose (standardised) state and action are zeros.
     """
 
     obs_mean: torch.Tensor
     obs_std: torch.Tensor
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (100, 100)) -> None:
+    def __init__(
+        self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (100, 100), absorbing: bool = False
+    ) -> None:
         super().__init__()
         self.obs_dim = int(obs_dim)
         self.act_dim = int(act_dim)
-        self.net = mlp(self.obs_dim + self.act_dim, 1, hidden, activation=nn.Tanh, out_gain=1.0)
+        self.absorbing = bool(absorbing)
+        self.net = mlp(self.obs_dim + int(self.absorbing) + self.act_dim, 1, hidden, activation=nn.Tanh, out_gain=1.0)
         self.register_buffer("obs_mean", torch.zeros(self.obs_dim))
         self.register_buffer("obs_std", torch.ones(self.obs_dim))
 
@@ -51,5 +57,15 @@ class Discriminator(nn.Module):
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Logits l(s, a): ``obs (B, D)`` raw states, ``actions (B, A)`` actor space -> ``(B,)``."""
-        x = torch.cat([(obs - self.obs_mean) / self.obs_std, actions.clamp(-1.0, 1.0)], dim=-1)
+        parts = [(obs - self.obs_mean) / self.obs_std, actions.clamp(-1.0, 1.0)]
+        if self.absorbing:
+            parts.insert(1, obs.new_zeros(obs.shape[0], 1))
+        return self.net(torch.cat(parts, dim=-1)).squeeze(-1)
+
+    def absorbing_logits(self, count: int) -> torch.Tensor:
+        """``(count,)`` logits of the absorbing state (needs ``absorbing=True``)."""
+        if not self.absorbing:
+            raise ValueError("this discriminator has no absorbing state")
+        x = torch.zeros(count, self.obs_dim + 1 + self.act_dim)
+        x[:, self.obs_dim] = 1.0
         return self.net(x).squeeze(-1)

@@ -7,6 +7,7 @@ All functions take logits l with D = sigmoid(l) -> 1 on policy samples (see
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -31,6 +32,27 @@ def gail_reward(logits: torch.Tensor, form: str = "-logD") -> torch.Tensor:
     if form == "env":
         raise MixgailError("the 'env' reward form is the true reward; the trainer substitutes it, not D")
     raise MixgailError(f"unknown GAIL reward form {form!r}; known forms: {', '.join(REWARD_FORMS)}")
+
+
+def absorbing_bootstrap(
+    rewards: np.ndarray, terminated: np.ndarray, absorbing_reward: float, gamma: float
+) -> np.ndarray:
+    """DAC's absorbing state for an on-policy learner (Kostrikov et al. 2019; docs/rewards.md).
+
+    A terminated episode does not end at zero value: it enters an absorbing state that loops on
+    itself, paying the discriminator's reward ``r_abs`` there forever. GAE does not bootstrap a
+    terminated step, so its value V(s_abs) = r_abs / (1 - gamma) is folded into that step's
+    reward, discounted once: r_T + gamma * r_abs / (1 - gamma). Truncated steps are untouched
+    (they bootstrap from their next observation as usual).
+
+    ``rewards`` and ``terminated`` of the same shape (e.g. (T, B) or (T * B,)); returns a new
+    float32 array.
+    """
+    if not 0 < gamma < 1:
+        raise MixgailError(f"absorbing states need 0 < gamma < 1 (the absorbing value is r / (1 - gamma)), got {gamma}")
+    out = np.asarray(rewards, dtype=np.float32).copy()
+    out[np.asarray(terminated, dtype=bool)] += np.float32(gamma * absorbing_reward / (1.0 - gamma))
+    return out
 
 
 def discriminator_loss(logits_policy: torch.Tensor, logits_expert: torch.Tensor) -> torch.Tensor:

@@ -45,6 +45,7 @@ from mixgail.nets.discriminator import Discriminator
 from mixgail.nets.policy import Policy
 from mixgail.rewards.constraint import ConstraintReward
 from mixgail.rewards.gail import (
+    absorbing_bootstrap,
     discriminator_loss,
     discriminator_stats,
     gail_reward,
@@ -139,7 +140,9 @@ class AdversarialTrainer:
         )
         self.critic = MultiHeadCritic(self.policy.obs_dim, config.reward_terms, hidden=config.critic_hidden)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
-        self.disc = Discriminator(self.policy.obs_dim, self.policy.act_dim, hidden=config.disc_hidden)
+        self.disc = Discriminator(
+            self.policy.obs_dim, self.policy.act_dim, hidden=config.disc_hidden, absorbing=config.absorbing
+        )
         demo_states = expert.states if self.negative is None else np.concatenate([expert.states, self.negative.states])
         self.disc.set_state_stats(_t(demo_states.mean(0)), _t(demo_states.std(0)))
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr)
@@ -151,9 +154,11 @@ class AdversarialTrainer:
         # Demonstrations in the forms the loop consumes.
         self.expert_obs = _t(expert.obs)
         self.expert_actions = _t(self.policy.to_actor(expert.actions)).clamp(-1, 1)
+        self.expert_terminated = torch.as_tensor(expert.terminated)
         if self.negative is not None:
             self.negative_obs = _t(self.negative.obs)
             self.negative_actions = _t(self.policy.to_actor(self.negative.actions)).clamp(-1, 1)
+            self.negative_terminated = torch.as_tensor(self.negative.terminated)
         self.cor = (
             ConstraintReward(
                 expert.states, self.negative.states, alpha=config.alpha, form=config.cor_form,
@@ -224,7 +229,8 @@ class AdversarialTrainer:
         policy_actions = _t(self.policy.to_actor(flat.env_actions)).clamp(-1, 1)
 
         stats = batch.episode_stats()
-        stats.update(self.update_discriminator(obs, policy_actions))  # line 3: D_i -> D_{i+1}
+        terminated = torch.as_tensor(flat.terminated)
+        stats.update(self.update_discriminator(obs, policy_actions, terminated))  # line 3: D_i -> D_{i+1}
         clock.lap("discriminator")
         stats.update(self.add_rewards(batch, obs, policy_actions))  # eq. 10, with D_{i+1}
         clock.lap("rewards")
@@ -275,9 +281,13 @@ class AdversarialTrainer:
         self.rollout.env_steps = env_steps
 
     # ------------------------------------------------------------------ the steps
-    def update_discriminator(self, policy_obs: torch.Tensor, policy_actions: torch.Tensor) -> dict[str, float]:
+    def update_discriminator(
+        self, policy_obs: torch.Tensor, policy_actions: torch.Tensor, policy_terminated: torch.Tensor | None = None
+    ) -> dict[str, float]:
         """Algorithm 1 line 3 (or eq. 16 for mixgail-gradient): ``disc_epochs`` passes over the
-        policy batch, each minibatch against an expert (and negative) minibatch of equal size."""
+        policy batch, each minibatch against an expert (and negative) minibatch of equal size.
+        With ``absorbing``, each side also gets one absorbing-state sample per terminated
+        transition in its minibatch (``policy_terminated (N,)`` bool for the policy batch)."""
         cfg = self.config
         n = len(policy_obs)
         size = min(cfg.disc_minibatch, n)
@@ -288,9 +298,14 @@ class AdversarialTrainer:
                 e_idx = torch.randint(len(self.expert_obs), (size,), generator=self.disc_gen)
                 logits_p = self.disc(policy_obs[idx], policy_actions[idx])
                 logits_e = self.disc(self.expert_obs[e_idx], self.expert_actions[e_idx])
+                if cfg.absorbing:
+                    logits_p = self._with_absorbing(logits_p, policy_terminated[idx])
+                    logits_e = self._with_absorbing(logits_e, self.expert_terminated[e_idx])
                 if cfg.algo == "mixgail-gradient":
                     n_idx = torch.randint(len(self.negative_obs), (size,), generator=self.disc_gen)
                     logits_n = self.disc(self.negative_obs[n_idx], self.negative_actions[n_idx])
+                    if cfg.absorbing:
+                        logits_n = self._with_absorbing(logits_n, self.negative_terminated[n_idx])
                     loss = gradient_affecting_loss(logits_p, logits_e, logits_n, self.eta)
                 else:
                     loss = discriminator_loss(logits_p, logits_e)
@@ -303,15 +318,24 @@ class AdversarialTrainer:
                 self.disc(policy_obs, policy_actions), self.disc(self.expert_obs[e_idx], self.expert_actions[e_idx])
             )
 
+    def _with_absorbing(self, logits: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """``logits (M,)`` plus one absorbing-state logit per terminated transition."""
+        return torch.cat([logits, self.disc.absorbing_logits(int(terminated.sum()))])
+
     def add_rewards(self, batch: RolloutBatch, obs: torch.Tensor, actions: torch.Tensor) -> dict[str, float]:
         """The reward terms, an explicit step before the advantages (eq. 10)."""
+        stats: dict[str, float] = {}
         if self.config.reward_form == "env":  # the sanity check: the true reward drives the loop
             r_gail = batch.rewards["env"].reshape(-1).astype(np.float32)
         else:
             with torch.no_grad():
                 r_gail = gail_reward(self.disc(obs, actions), self.config.reward_form).numpy()
+                if self.config.absorbing:  # DAC: terminated steps enter the absorbing state
+                    r_abs = float(gail_reward(self.disc.absorbing_logits(1), self.config.reward_form)[0])
+                    r_gail = absorbing_bootstrap(r_gail, batch.terminated.reshape(-1), r_abs, self.config.gamma)
+                    stats["reward/gail_absorbing"] = r_abs
         batch.add_reward("gail", r_gail)
-        stats = {"reward/gail_mean": float(r_gail.mean()), "reward/cor_mean": math.nan, "eta": self.eta}
+        stats.update({"reward/gail_mean": float(r_gail.mean()), "reward/cor_mean": math.nan, "eta": self.eta})
         if self.cor is not None:
             cor = self.cor(obs.numpy()).astype(np.float32)
             batch.add_reward("cor", cor - np.float32(self.config.cor_offset))

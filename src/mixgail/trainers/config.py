@@ -56,6 +56,11 @@ class AdversarialConfig:
     reward_form: str = "-logD"
     """Policy reward from D: -logD (paper) | log(1-D) | logit | env (the true reward instead
     of D's: a sanity check of the RL machinery, not imitation)."""
+    absorbing: bool = False
+    """DAC absorbing states (Kostrikov et al. 2019; docs/rewards.md): the discriminator also
+    learns the absorbing state that terminated episodes enter, and a terminated step's reward
+    includes that state's discounted value, so a fixed-sign reward no longer pays (or charges)
+    for episode length by itself. False is the paper's GAIL."""
     bc_epochs: int = 0
     """Behaviour-cloning pretraining epochs on the expert data before the adversarial loop."""
     num_envs: int = 16
