@@ -7,6 +7,10 @@ Measures (issue 6 targets in brackets):
   reset when they end), TORCS and the controller pinned to the same CPU. Reported at three
   levels: the raw lockstep (:class:`TorcsWorker`), the unwrapped ``TorcsEnv`` and the
   ``gymnasium.make`` env with its wrappers.
+* **plain gymnasium.make** [>= 25,000 steps/s, issue 13]: ``gymnasium.make("mixgail/Torcs-v0")``
+  in a fresh process with every CPU allowed and nothing pinned by the bench, as a user gets
+  it, with the env's default placement (envs/torcs/placement.py) and with ``placement=False``,
+  interleaved.
 * **two instances on two cores** [>= 1.8x one]: (a) two controller processes, each pinned
   with its TORCS to its own CPU (the same measure as the one-instance figure); (b) one
   ``TorcsVectorEnv`` with B = 2 and 8 (one Python controller stepping all, TORCS pinned
@@ -147,6 +151,44 @@ def env_rates(steps: int) -> dict[str, float]:
     return out
 
 
+def _plain_make_child(args: tuple[int, bool, Any]) -> None:
+    steps, placement, queue = args
+    import gymnasium as gym
+
+    import mixgail  # noqa: F401
+
+    os.sched_setaffinity(0, ALL_CPUS)  # a fresh user process: no pinning by the bench
+    env = gym.make("mixgail/Torcs-v0", track=TRACK, placement=placement)
+    try:
+        obs, _ = env.reset(seed=0)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            obs, r, te, tr, _ = env.step(np.asarray(_simple_driver(obs), dtype=np.float32))
+            if te or tr:
+                obs, _ = env.reset()
+        queue.put(steps / (time.perf_counter() - t0))
+    finally:
+        env.close()
+
+
+def plain_make_rates(steps: int, rounds: int = 3) -> dict[str, list[float]]:
+    """Steps/s of ``gymnasium.make("mixgail/Torcs-v0")`` as a user gets it: a fresh process with
+    every CPU allowed, nothing pinned by the bench; the default placement against
+    ``placement=False``, interleaved (A, B, A, B, ...) so that load changes hit both."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    out: dict[str, list[float]] = {"placement": [], "no_placement": []}
+    for _ in range(rounds):
+        for key, placement in (("placement", True), ("no_placement", False)):
+            queue = ctx.Queue()
+            proc = ctx.Process(target=_plain_make_child, args=((steps, placement, queue),))
+            proc.start()
+            out[key].append(float(queue.get(timeout=600)))
+            proc.join()
+    return out
+
+
 def vector_rate(steps: int, num_envs: int = 2, spin_us: float = 100.0) -> float:
     """Env steps/s of ``TorcsVectorEnv(num_envs)``: one Python controller (unpinned, batched
     actions), the TORCS processes pinned round-robin to the CPUs, robots spinning
@@ -248,6 +290,11 @@ def main() -> None:
     load0 = os.getloadavg()
     one = lockstep_rate(steps)["steps_per_s"]
     print(f"one instance, raw lockstep:       {one:10,.0f} steps/s  [target >= 30,000]")
+    plain = plain_make_rates(steps // 2, rounds=1 if args.quick else 3)
+    print(f"gymnasium.make as a user gets it, default placement: {max(plain['placement']):10,.0f} steps/s "
+          f"(rounds {', '.join(f'{r:,.0f}' for r in plain['placement'])})  [target >= 25,000]")
+    print(f"gymnasium.make as a user gets it, placement=False:   {max(plain['no_placement']):10,.0f} steps/s "
+          f"(rounds {', '.join(f'{r:,.0f}' for r in plain['no_placement'])})")
     envs = env_rates(steps // 2)
     print(f"one instance, TorcsEnv unwrapped: {envs['env_unwrapped']:10,.0f} steps/s")
     print(f"one instance, gymnasium.make env: {envs['env_wrapped']:10,.0f} steps/s")
@@ -275,6 +322,8 @@ def main() -> None:
         "one_instance_steps_per_s": one,
         "one_instance_env_unwrapped_steps_per_s": envs["env_unwrapped"],
         "one_instance_env_wrapped_steps_per_s": envs["env_wrapped"],
+        "plain_make_steps_per_s": plain["placement"],
+        "plain_make_no_placement_steps_per_s": plain["no_placement"],
         "two_processes_steps_per_s": two,
         "two_processes_speedup": two / one,
         "two_processes_each_steps_per_s": pair["per_process_steps_per_s"],
@@ -285,7 +334,7 @@ def main() -> None:
         "spawn_ms_median": 1e3 * float(np.median(spawns)),
         "spawn_ms_min": 1e3 * float(min(spawns)),
         "kill9_cleanup_ms": 1e3 * gone,
-        "targets": {"one_instance_steps_per_s": 30000, "two_instance_speedup": 1.8,
+        "targets": {"one_instance_steps_per_s": 30000, "plain_make_steps_per_s": 25000, "two_instance_speedup": 1.8,
                     "reset_ms_median": 5, "spawn_ms": 20, "kill9_cleanup_ms": 1000},
     }
     out = Path(__file__).parent / "results" / "torcs_speed.json"

@@ -12,6 +12,7 @@ from mixgail.envs.racing import action_space, observation_space
 from mixgail.envs.torcs import protocol as P
 from mixgail.envs.torcs.config import TorcsConfig
 from mixgail.envs.torcs.install import find_torcs, installed_cars, installed_tracks
+from mixgail.envs.torcs.placement import place_single_env
 from mixgail.envs.torcs.worker import TorcsWorker
 from mixgail.errors import MixgailError
 
@@ -130,7 +131,10 @@ class TorcsEnv(gym.Env):
     ``max_damage``, ``fuel``, ``fuel_factor``, ``max_laps``, ``offtrack_margin``,
     ``end_on_wall``, ``stall_speed``, ``stall_steps``, ``backward_steps``,
     ``backward_distance``. Env arguments: ``max_episode_steps`` (an internal time limit),
-    ``cpu`` (pin TORCS to this CPU), ``launch_timeout`` (10 s), ``step_timeout`` (30 s),
+    ``cpu`` (pin TORCS to this CPU), ``placement`` (True: TORCS and the controlling thread
+    share one CPU unless this process's affinity was already restricted; the thread's affinity
+    is restored on close; False: only ``cpu`` pins, see ``placement.py``),
+    ``launch_timeout`` (10 s), ``step_timeout`` (30 s),
     ``controller_timeout`` (the robot quits after this long without a command, 3600 s),
     ``spin_us`` (the robot polls this long for the next command before it blocks: 0, best
     when TORCS and the controller share a CPU; see ``TorcsProcess``).
@@ -144,7 +148,8 @@ class TorcsEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, max_episode_steps: int | None = None,
                  cpu: int | None = None, launch_timeout: float = 10.0,
                  step_timeout: float = 30.0, controller_timeout: float = 3600.0,
-                 track_dump: str | None = None, spin_us: float = 0.0, **config: Any):
+                 track_dump: str | None = None, spin_us: float = 0.0, placement: bool = True,
+                 **config: Any):
         if render_mode is not None:
             raise MixgailError("Torcs-v0 runs TORCS without graphics: render_mode must be None")
         if max_episode_steps is not None and (not isinstance(max_episode_steps, int)
@@ -156,10 +161,19 @@ class TorcsEnv(gym.Env):
         self.max_episode_steps = max_episode_steps
         self.observation_space = observation_space()
         self.action_space = action_space()
-        self.worker = TorcsWorker(find_torcs(), self.config, category, cpu=cpu,
-                                  launch_timeout=launch_timeout, step_timeout=step_timeout,
-                                  controller_timeout=controller_timeout, track_dump=track_dump,
-                                  spin_us=spin_us)
+        paths = find_torcs()
+        cpu, self._controller_pin = place_single_env(cpu, placement)
+        self.cpu = cpu
+        """The CPU torcs-bin is pinned to (None: not pinned)."""
+        try:
+            self.worker = TorcsWorker(paths, self.config, category, cpu=cpu,
+                                      launch_timeout=launch_timeout, step_timeout=step_timeout,
+                                      controller_timeout=controller_timeout, track_dump=track_dump,
+                                      spin_us=spin_us)
+        except BaseException:
+            if self._controller_pin is not None:
+                self._controller_pin.release()
+            raise
         self._steps = 0
         self._started = False
 
@@ -192,6 +206,9 @@ class TorcsEnv(gym.Env):
 
     def close(self) -> None:
         self.worker.close()
+        if self._controller_pin is not None:
+            self._controller_pin.release()
+            self._controller_pin = None
         super().close()
 
     @property

@@ -37,6 +37,7 @@ from mixgail.envs.torcs.install import find_torcs
 from mixgail.envs.torcs.launch import TorcsFailure
 from mixgail.envs.torcs.worker import CURVATURE_KEY, INFO_RAW, TorcsWorker
 from mixgail.errors import MixgailError
+from mixgail.envs.torcs.placement import check_cpus
 from mixgail.envs.vector_state import sub_env_generators
 
 __all__ = ["TorcsVectorEnv", "default_cpus"]
@@ -95,7 +96,7 @@ class TorcsVectorEnv(VectorEnv):
                  spin_us: float = 100.0, **config: Any):
         if render_mode is not None:
             raise MixgailError("Torcs-v0 runs TORCS without graphics: render_mode must be None")
-        cpus = list(cpus) if cpus is not None else default_cpus()
+        cpus = check_cpus(cpus, "cpus") if cpus is not None else default_cpus()
         num_envs = len(cpus) if num_envs is None else num_envs
         if not isinstance(num_envs, int) or num_envs < 1:
             raise MixgailError(f"num_envs must be an int >= 1, got {num_envs!r}")
