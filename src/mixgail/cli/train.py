@@ -164,7 +164,7 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
     last = train_adversarial(config, options.out, resume=options.resume) or {}
     if "eval_return" in last:
         typer.echo(
-            f"{options.algo}: {options.steps} env steps, eval return {last['eval_return']:.4g}, "
+            f"{options.algo}: {int(last.get('env_steps', options.steps))} env steps, eval return {last['eval_return']:.4g}, "
             f"scaled performance {last.get('scaled_performance', float('nan')):.3f}; run in {options.out}"
         )
 

@@ -18,6 +18,14 @@ from mixgail.rewards.constraint import METHODS as COR_METHODS
 from mixgail.rewards.gail import REWARD_FORMS
 
 ALGOS = ("gail", "mixgail", "mixgail-gradient")
+_COR_FIELDS = ("alpha", "cor_form", "cor_method", "cor_offset")
+UNUSED_FIELDS = {
+    "gail": ("eta0", "eta_schedule", "eta_decay", "negative", *_COR_FIELDS),
+    "mixgail": (),
+    "mixgail-gradient": _COR_FIELDS,
+}
+"""Fields a method does not read: left out of its run's config.json (issue 14: GAIL's listed
+eta0 and eta_schedule), kept in the checkpoint so that --resume compares whole configs."""
 
 
 @dataclass
@@ -177,6 +185,12 @@ class AdversarialConfig:
         for key in ("policy_hidden", "critic_hidden", "disc_hidden"):
             d[key] = list(d[key])
         return d
+
+    def run_dict(self) -> dict[str, Any]:
+        """What the run's config.json records: :meth:`to_dict` without the fields the method
+        does not use (``UNUSED_FIELDS``)."""
+        unused = UNUSED_FIELDS.get(self.algo, ())
+        return {k: v for k, v in self.to_dict().items() if k not in unused}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AdversarialConfig:
