@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from mixgail.data.rollout import Driver, RolloutState, collect_rollout
-from mixgail.envs.make import make_vec_env, resolve_env_id
+from mixgail.envs.make import EnvSource, check_env_source, make_vec_env, resolve_env_id
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
 
@@ -57,7 +57,7 @@ def eval_protocol(env_id: str, episodes: int | None = None) -> EvalProtocol:
 
 
 def run_episodes(
-    env_id: str,
+    env_id: EnvSource,
     make_driver: Callable[[gym.vector.VectorEnv], Driver],
     seeds: Sequence[int],
     env_kwargs: dict[str, Any] | None = None,
@@ -72,6 +72,7 @@ def run_episodes(
     sub-env's later episodes are not counted, so short episodes are not favoured.
 
     Args:
+        env_id: a registered id, or a callable that makes one env (``mixgail.envs.make.EnvSource``).
         make_driver: given the batch's vector env, returns the driver, raw observations
             (B, D) -> env-scale actions (B, A).
         policy: passed to the rollout only for its normaliser (not updated) when the driver
@@ -87,8 +88,8 @@ def run_episodes(
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise MixgailError("evaluation needs at least one episode")
-    env_id = resolve_env_id(env_id)
-    batch_size = int(max_batch or MAX_EVAL_BATCH.get(env_id, 16))
+    env_id = check_env_source(env_id)
+    batch_size = int(max_batch or (MAX_EVAL_BATCH.get(env_id, 16) if isinstance(env_id, str) else 16))
     returns: dict[int, float] = {}
     lengths: dict[int, int] = {}
     infos: dict[str, dict[int, float]] = {}
@@ -146,7 +147,7 @@ def _consecutive_runs(seeds: list[int], size: int) -> list[list[int]]:
 
 
 def evaluate(
-    env_id: str,
+    env_id: EnvSource,
     policy: Policy,
     protocol: EvalProtocol | Sequence[int],
     env_kwargs: dict[str, Any] | None = None,

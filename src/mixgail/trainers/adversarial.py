@@ -36,9 +36,9 @@ from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoi
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
 from mixgail.data.rollout import RolloutState, collect_rollout
-from mixgail.envs.make import make_vec_env
+from mixgail.envs.make import EnvSource, check_env_source, make_vec_env, resolve_env_id
 from mixgail.errors import MixgailError
-from mixgail.evaluation import eval_protocol, evaluate
+from mixgail.evaluation import EvalProtocol, eval_protocol, evaluate
 from mixgail.logging import RunLogger
 from mixgail.nets.critic import MultiHeadCritic
 from mixgail.nets.discriminator import Discriminator
@@ -90,6 +90,9 @@ class AdversarialTrainer:
         negative: negative demonstrations (tau_N), required by mixgail / mixgail-gradient.
         out_dir: run directory (config.json, progress.csv, TensorBoard, checkpoints); None keeps
             everything in memory (tests, notebooks).
+        env: the env to train and evaluate in, when not ``config.env`` itself: a callable that
+            makes one env (e.g. the env with wrappers); ``config.env`` then records the id of
+            the env it makes. Default: ``config.env`` with ``config.env_kwargs``.
     """
 
     def __init__(
@@ -98,9 +101,11 @@ class AdversarialTrainer:
         expert: Demonstrations,
         negative: Demonstrations | None = None,
         out_dir: str | os.PathLike | None = None,
+        env: EnvSource | None = None,
     ) -> None:
         config.validate()
         self.config = config
+        self.env_source = check_env_source(env if env is not None else config.env)
         if config.uses_negative and negative is None:
             raise MixgailError(f"{config.algo} needs a negative dataset (--negative PATH)")
         if expert.label != "expert":
@@ -116,7 +121,9 @@ class AdversarialTrainer:
                 f"expert and negative data come from differently configured envs "
                 f"({expert.env_kwargs} vs {negative.env_kwargs})"
             )
-        if expert.env_kwargs and config.env_kwargs != expert.env_kwargs:
+        if not isinstance(self.env_source, str):
+            _check_data_env(expert, negative, config.env)
+        elif expert.env_kwargs and config.env_kwargs != expert.env_kwargs:
             if config.env_kwargs:
                 raise MixgailError(
                     f"the run's env_kwargs {config.env_kwargs} differ from the data's {expert.env_kwargs}"
@@ -128,7 +135,7 @@ class AdversarialTrainer:
 
         torch.set_num_threads(config.torch_threads)
         seed_everything(config.seed)
-        self.env = make_vec_env(config.env, config.num_envs, **config.env_kwargs)
+        self.env = make_vec_env(self.env_source, config.num_envs, **self._env_kwargs)
         check_fits_env(expert, self.env, where="expert dataset")
         if self.negative is not None:
             check_fits_env(self.negative, self.env, where="negative dataset")
@@ -177,14 +184,17 @@ class AdversarialTrainer:
         self.initial_obs = self._initial_observations(64)
         # One protocol per env (the same episodes for every seed and method) and one score
         # scale per expert dataset: docs/evaluation.md.
-        self.protocol = eval_protocol(config.env, config.eval_episodes)
+        self.protocol = (
+            eval_protocol(config.env, config.eval_episodes) if config.env else EvalProtocol("", config.eval_episodes)
+        )
         self.score_reference = score_reference_for_run(expert, self.protocol, config.env_kwargs, where=config.expert)
         self.logger: RunLogger | None = None
         self.elapsed = 0.0
 
     # ------------------------------------------------------------------ the loop
     def train(self) -> dict[str, float]:
-        """Run until ``config.steps`` env steps; returns the last evaluation's stats."""
+        """Run until ``config.steps`` env steps; returns the last evaluation's stats and
+        ``env_steps``, the steps actually taken (whole iterations: at least ``config.steps``)."""
         self._open_logger()
         if self.iteration == 0 and self.env_steps == 0:
             if self.config.bc_epochs > 0:
@@ -204,7 +214,7 @@ class AdversarialTrainer:
             if self.iteration % self.config.checkpoint_every == 0 or self.env_steps >= self.config.steps:
                 self.save_checkpoint()
         self._finish()
-        return last
+        return {**last, "env_steps": float(self.env_steps)}
 
     def iterate(self) -> dict[str, float]:
         """One iteration of Algorithm 1; returns its flat stats dict."""
@@ -340,9 +350,14 @@ class AdversarialTrainer:
         self.eta = next_eta(self.eta, str(schedule), cfg.eta_decay, dv_gail, dv_cor)
         return stats
 
+    @property
+    def _env_kwargs(self) -> dict[str, Any]:
+        # An env callable makes its env itself; kwargs belong to env ids.
+        return self.config.env_kwargs if isinstance(self.env_source, str) else {}
+
     # ------------------------------------------------------------------ evaluation / logging
     def _initial_observations(self, count: int) -> np.ndarray:
-        env = make_vec_env(self.config.env, count, **self.config.env_kwargs)
+        env = make_vec_env(self.env_source, count, **self._env_kwargs)
         try:
             obs, _ = env.reset(seed=self.config.seed + 50_000)
         finally:
@@ -353,7 +368,7 @@ class AdversarialTrainer:
         cfg = self.config
         while self.next_eval <= self.env_steps:
             self.next_eval += cfg.eval_every
-        result = evaluate(cfg.env, self.policy, self.protocol, env_kwargs=cfg.env_kwargs)
+        result = evaluate(self.env_source, self.policy, self.protocol, env_kwargs=self._env_kwargs)
         ret = float(result["return_mean"])
         out = {"eval_return": ret, "scaled_performance": self.score_reference.scale(ret)}
         for key, value in result.items():
@@ -366,7 +381,7 @@ class AdversarialTrainer:
             return
         self.out_dir.mkdir(parents=True, exist_ok=True)
         config = {
-            **self.config.to_dict(),
+            **self.config.run_dict(),
             "eval_seeds": list(self.protocol.seeds),
             "score_reference": self.score_reference.to_dict(),
         }
@@ -475,6 +490,22 @@ class AdversarialTrainer:
         self.load_state_dict(state)
         _truncate_progress(self.out_dir / "progress.csv", self.env_steps)
         self.logger = RunLogger(self.out_dir, append=True)
+
+
+def _check_data_env(expert: Demonstrations, negative: Demonstrations | None, env_id: str) -> None:
+    """The env an env callable makes (``env_id``, its spec id; "" without a spec) must be the one
+    the data comes from; without a spec only the shapes can be checked (check_fits_env)."""
+    if not env_id:
+        return
+    for name, demos in (("expert", expert), ("negative", negative)):
+        if demos is None:
+            continue
+        try:
+            data_id = resolve_env_id(demos.env_id)
+        except MixgailError:  # collected on an env that is not registered here
+            data_id = demos.env_id
+        if data_id != env_id:
+            raise MixgailError(f"{name} dataset: collected on {demos.env_id}, but the env callable makes {env_id}")
 
 
 def _truncate_progress(path: Path, env_steps: int) -> None:

@@ -5,9 +5,12 @@
     negative = load_demonstrations("negative")
     run = MixGAIL("mixgail/RCCar-v0", expert, negative, eta0=1.0, eta_schedule="exponential")
     run.train(500_000)
-    run.policy.act(obs, deterministic=True)
+    obs, _ = gymnasium.make("mixgail/RCCar-v0").reset(seed=0)
+    run.policy.act(obs[None], deterministic=True)
 
-Each class fixes ``algo`` and passes everything else to :class:`AdversarialConfig`.
+Each class fixes ``algo`` and passes everything else to :class:`AdversarialConfig`. ``env`` is a
+Gymnasium env id or a callable that makes an env (``lambda: MyWrapper(gym.make(ID))``, for
+wrappers); an env instance is refused with a message saying so.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import os
 from typing import Any
 
 from mixgail.data.demonstrations import Demonstrations
+from mixgail.envs.make import EnvSource, check_env_source, env_source_id
 from mixgail.nets.policy import Policy
 from mixgail.trainers.adversarial import AdversarialTrainer
 from mixgail.trainers.config import AdversarialConfig
@@ -26,17 +30,18 @@ class _Method:
 
     def __init__(
         self,
-        env: str,
+        env: EnvSource,
         expert: Demonstrations,
         negative: Demonstrations | None = None,
         config: AdversarialConfig | None = None,
         out_dir: str | os.PathLike | None = None,
         **overrides: Any,
     ) -> None:
+        source = check_env_source(env)
         fields = config.to_dict() if config is not None else {}
-        fields.update(overrides, algo=self.algo, env=env)
+        fields.update(overrides, algo=self.algo, env=env_source_id(source))
         self.config = AdversarialConfig(**fields)
-        self.trainer = AdversarialTrainer(self.config, expert, negative, out_dir)
+        self.trainer = AdversarialTrainer(self.config, expert, negative, out_dir, env=source)
 
     @property
     def policy(self) -> Policy:
@@ -56,7 +61,7 @@ class GAIL(_Method):
 
     algo = "gail"
 
-    def __init__(self, env: str, expert: Demonstrations, config: AdversarialConfig | None = None, **kw: Any) -> None:
+    def __init__(self, env: EnvSource, expert: Demonstrations, config: AdversarialConfig | None = None, **kw: Any) -> None:
         super().__init__(env, expert, None, config, **kw)
 
 
