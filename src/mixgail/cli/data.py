@@ -82,14 +82,19 @@ def _reference_line(ref) -> str:  # noqa: ANN001
 
 
 @datasets_app.command("info")
-def info(path: Path = typer.Argument(..., help="Dataset path.")) -> None:
+def info(
+    path: Path = typer.Argument(..., help="Dataset path (a mixgail dataset or any Minari dataset directory)."),
+    label: str | None = typer.Option(
+        None, "--label", help="expert | negative: the label of a Minari dataset not made by mixgail (it has none)."
+    ),
+) -> None:
     """Print pair and episode counts, label, env, returns, lengths, crash rate, sources."""
     from rich.console import Console
     from rich.table import Table
 
     from mixgail.data.demonstrations import load_demonstrations, summarize
 
-    summary = summarize(load_demonstrations(path))
+    summary = summarize(load_demonstrations(path, label=label))
     table = Table(title=str(path), show_header=False)
     table.add_column("field", style="bold")
     table.add_column("value")
@@ -117,7 +122,7 @@ def add_reference(
     from mixgail.data.score_reference import ExpertSource, measure_score_reference, source_from_record
     from mixgail.evaluation import eval_protocol
 
-    demos = load_demonstrations(path)
+    demos = load_demonstrations(path, label="expert")  # a Minari dataset without a label: expert data
     if demos.label != "expert":
         raise MixgailError(f"{path}: a score reference belongs to an expert dataset, this one is {demos.label!r}")
     if policy is not None:

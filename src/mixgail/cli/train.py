@@ -120,7 +120,7 @@ def run_training(options: TrainOptions) -> None:
         from mixgail.trainers.bc import BCConfig, train_bc
 
         config = BCConfig(env=env_id, expert=str(options.expert), steps=options.steps, seed=options.seed)
-        expert = load_demonstrations(options.expert, env=env_id)  # bad data fails before --force deletes
+        expert = load_demonstrations(options.expert, env=env_id, label="expert")  # fails before --force deletes
         prepare_out_dir(options.out, options.resume, options.force)
         _, last = train_bc(config, options.out, expert=expert)
         typer.echo(
@@ -148,9 +148,10 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
         **dict(options.extra),
     )  # fmt: skip
     # Read both datasets once up front so that bad data fails before --force deletes anything.
-    load_demonstrations(options.expert, env=env_id)
+    # A Minari dataset not made by mixgail has no label: --expert / --negative give it one.
+    load_demonstrations(options.expert, env=env_id, label="expert")
     if options.negative is not None:
-        load_demonstrations(options.negative, env=env_id)
+        load_demonstrations(options.negative, env=env_id, label="negative")
     try:
         adversarial = importlib.import_module("mixgail.trainers.adversarial")
     except ModuleNotFoundError as exc:

@@ -79,6 +79,12 @@ class RolloutBatch:
     """(E,) the sub-env each finished episode ran in."""
     episode_info: dict[str, np.ndarray] = field(default_factory=dict)
     """{key: (E,) float64} numeric entries of the final step's info, per finished episode."""
+    obs_info: dict[str, np.ndarray] = field(default_factory=dict)
+    """{key: (T, B) float64} the info that came with ``obs[t]`` (a reset's at an episode's first
+    step), for the ``info_keys`` the rollout was asked to record; NaN where it lacked the key."""
+    step_info: dict[str, np.ndarray] = field(default_factory=dict)
+    """{key: (T, B) float64} the info step t returned with ``next_obs[t]`` (the final step's
+    info at an episode's end), for the same keys."""
 
     @property
     def num_steps(self) -> int:

@@ -25,6 +25,7 @@ meets the criterion, and the message says what was seen.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,13 +34,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mixgail.data.demonstrations import LABELS, Demonstrations, EpisodeInfo
+from mixgail.data.demonstrations import CRASH_INFO_KEYS, LABELS, STEP_INFO_KEYS, Demonstrations, EpisodeInfo
 from mixgail.data.rollout import Driver, RolloutState, collect_rollout
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
 
-CRASH_INFO_KEYS = ("collision", "collisions", "crashed")
-"""Final-step info keys that report a crash; any of them > 0 on a terminated step counts."""
 CHUNK_STEPS = 256
 """Steps per sub-env of each rollout call while collecting."""
 NO_TERMINATION_EPISODES = 20
@@ -119,6 +118,10 @@ class _Episode:
     rewards: np.ndarray
     terminated: np.ndarray
     truncated: np.ndarray
+    obs_info: np.ndarray
+    """(T, K) the STEP_INFO_KEYS values that came with obs (row 0: the reset's)."""
+    step_info: np.ndarray
+    """(T, K) the values each step returned."""
     episode_return: float
     length: int
     crashed: bool
@@ -203,12 +206,15 @@ def collect_demonstrations(
                 f"{kept_pairs} of {num_pairs} pairs{hint}"
             )
         batch = collect_rollout(
-            env, source.policy, CHUNK_STEPS, state, driver=source.driver, update_normalizer=False
+            env, source.policy, CHUNK_STEPS, state, driver=source.driver, update_normalizer=False,
+            info_keys=STEP_INFO_KEYS,
         )
         # An env may end an episode terminated *and* truncated (a fall on the time limit's
         # last step): the termination is what happened, and a dataset stores one of the two.
         columns = (batch.obs, batch.env_actions, batch.next_obs, batch.rewards["env"],
-                   batch.terminated, batch.truncated & ~batch.terminated)  # fmt: skip
+                   batch.terminated, batch.truncated & ~batch.terminated,
+                   np.stack([batch.obs_info[k] for k in STEP_INFO_KEYS], axis=-1),
+                   np.stack([batch.step_info[k] for k in STEP_INFO_KEYS], axis=-1))  # fmt: skip
         start = np.zeros(num_envs, dtype=np.int64)
         # Finished episodes are listed by step, then sub-env: the order of np.argwhere.
         for k, (t, b) in enumerate(np.argwhere(batch.ended)):
@@ -243,7 +249,11 @@ def collect_demonstrations(
                     pending[b].append(tuple(c[start[b] :, b] for c in columns))
         if progress is not None:
             progress(min(kept_pairs, num_pairs), state.env_steps)
-    return _assemble(kept, num_pairs, label, seed, source.name, env_id, env_kwargs or {})
+    demos = _assemble(kept, num_pairs, label, seed, source.name, env_id, env_kwargs or {})
+    # The env's own spaces go into the dataset's Minari metadata (not unbounded boxes).
+    return dataclasses.replace(
+        demos, observation_space=env.single_observation_space, action_space=env.single_action_space
+    )
 
 
 def _episode_limit(env_id: str) -> int:
@@ -269,6 +279,8 @@ def _assemble(
     excess = sum(ep.length for ep in episodes) - num_pairs
     infos: list[EpisodeInfo] = []
     arrays: list[list[np.ndarray]] = [[] for _ in range(7)]
+    step_info: list[np.ndarray] = []
+    reset_info: list[np.ndarray] = []
     for index, ep in enumerate(episodes):
         keep = ep.length - excess if index == len(episodes) - 1 else ep.length
         cut = keep < ep.length
@@ -280,6 +292,8 @@ def _assemble(
                   terminated, truncated, np.full(keep, index, np.int64))  # fmt: skip
         for store, values in zip(arrays, pieces, strict=True):
             store.append(values)
+        step_info.append(ep.step_info[:keep])
+        reset_info.append(ep.obs_info[0])
         infos.append(
             EpisodeInfo(
                 label=label,
@@ -293,6 +307,9 @@ def _assemble(
             )
         )
     obs, actions, next_obs, rewards, terminated, truncated, episode_id = (np.concatenate(a) for a in arrays)
+    steps, resets = np.concatenate(step_info), np.stack(reset_info)
+    # The keys this env reports (an env without a crash flag or progress stores none of them).
+    reported = [i for i in range(len(STEP_INFO_KEYS)) if not np.all(np.isnan(steps[:, i]))]
     return Demonstrations(
         obs=obs,
         actions=actions,
@@ -306,6 +323,8 @@ def _assemble(
         label=label,
         env_kwargs=dict(env_kwargs),
         created_by=f"mixgail {mixgail.__version__}",
+        infos={STEP_INFO_KEYS[i]: steps[:, i] for i in reported},
+        reset_infos={STEP_INFO_KEYS[i]: resets[:, i] for i in reported},
     )
 
 
@@ -409,8 +428,6 @@ def collect(
     finally:
         env.close()
     if label == "expert" and score_reference:
-        import dataclasses
-
         from mixgail.data.score_reference import ExpertSource, measure_score_reference
         from mixgail.evaluation import eval_protocol
 

@@ -37,6 +37,12 @@ FORMAT_VERSION = 1
 LABELS = ("expert", "negative")
 """The two kinds of demonstrations (expert drives, and negative ones such as crashes)."""
 
+CRASH_INFO_KEYS = ("collision", "collisions", "crashed")
+"""Info keys that report a crash; any of them > 0 on a terminated step counts."""
+STEP_INFO_KEYS = (*CRASH_INFO_KEYS, "progress")
+"""The per-step info keys a dataset keeps (where the env reports them): the crash flag and the
+progress along the track."""
+
 _METADATA_FILE = "metadata.json"
 _DATA_FILE = "main_data.hdf5"
 
@@ -108,6 +114,16 @@ class Demonstrations:
     score_reference: ScoreReference | None = None
     """Expert datasets: R_expert and R_random under the env's evaluation protocol, the score
     scale of every run that imitates this data (:mod:`mixgail.data.score_reference`)."""
+    infos: dict[str, np.ndarray] = field(default_factory=dict)
+    """{key: (N,) float64} per-step info the env returned with ``next_obs[t]`` (the crash flag,
+    progress: :data:`mixgail.data.collect.STEP_INFO_KEYS`), NaN where a step's info lacked it."""
+    reset_infos: dict[str, np.ndarray] = field(default_factory=dict)
+    """{key: (E,) float64} the same keys for each episode's first observation (Minari stores
+    T+1 infos per episode, like its T+1 observations)."""
+    observation_space: gym.spaces.Box | None = None
+    """The env's single observation space (stored in the Minari metadata); None: unknown."""
+    action_space: gym.spaces.Box | None = None
+    """The env's single action space; None: unknown."""
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -249,6 +265,16 @@ def _validate(demos: Demonstrations) -> None:
             raise MixgailError(f"demonstrations: cut episode {index} must end truncated")
         if not math.isfinite(episode.episode_return):
             raise MixgailError(f"demonstrations: episode {index} has a non-finite return")
+    for name, table, size in (("infos", demos.infos, n), ("reset_infos", demos.reset_infos, num_episodes)):
+        checked = {}
+        for key, values in dict(table).items():
+            values = np.asarray(values, dtype=np.float64)
+            if values.shape != (size,):
+                raise MixgailError(f"demonstrations: {name}[{key!r}] has shape {values.shape}, expected ({size},)")
+            checked[str(key)] = values
+        object.__setattr__(demos, name, checked)
+    if demos.infos and set(demos.reset_infos) != set(demos.infos):
+        raise MixgailError("demonstrations: infos and reset_infos must have the same keys")
     # Minari stores T+1 observations per episode: next_obs[t] must be obs[t+1] within it.
     inner = np.flatnonzero(steps == 0)
     if not np.array_equal(demos.next_obs[inner], demos.obs[inner + 1]):
@@ -315,11 +341,13 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
     token = uuid.uuid4().hex[:8]
     # Absolute: Minari's size bookkeeping joins relative paths twice.
     tmp = target.parent.absolute() / f".{target.name}.tmp-{token}"
+    observation_space, action_space, env_spec = _env_facts(demos)
     try:
         storage = MinariStorage.new(
             tmp,
-            observation_space=_box(demos.obs_shape),
-            action_space=_box(demos.action_shape),
+            observation_space=observation_space,
+            action_space=action_space,
+            env_spec=env_spec,  # minari.MinariDataset(...).recover_environment() makes the env from it
             data_format="hdf5",
         )
         starts = demos._episode_starts()
@@ -337,6 +365,11 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
                     rewards=demos.rewards[lo:hi],
                     terminations=demos.terminated[lo:hi],
                     truncations=demos.truncated[lo:hi],
+                    # Minari's layout again: T+1 infos, the first one from the reset.
+                    infos={
+                        key: np.concatenate([demos.reset_infos[key][index : index + 1], values[lo:hi]])
+                        for key, values in demos.infos.items()
+                    } or None,
                 )
             )
         storage.update_episodes(buffers)
@@ -351,6 +384,42 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
 
 def _box(shape: tuple[int, ...]) -> gym.spaces.Box:
     return gym.spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
+
+
+def _env_facts(demos: Demonstrations) -> tuple[gym.spaces.Box, gym.spaces.Box, Any]:
+    """The env's spaces and its EnvSpec (with the data's env_kwargs), for Minari's metadata.
+
+    Spaces come from the dataset when collection recorded them, else from the registered env;
+    an env that is not registered here gets unbounded boxes of the stored shapes (what datasets
+    written before issue 14 hold) and no EnvSpec.
+    """
+    import dataclasses
+
+    spec = None
+    try:
+        from mixgail.envs.make import resolve_env_id
+
+        spec = gym.spec(resolve_env_id(demos.env_id))
+        spec = dataclasses.replace(spec, kwargs={**spec.kwargs, **demos.env_kwargs})
+        spec.to_json()  # kwargs that JSON cannot hold: no spec rather than Minari's warning
+    except (MixgailError, gym.error.Error, TypeError, ValueError):
+        spec = None
+    obs_space, act_space = demos.observation_space, demos.action_space
+    if (obs_space is None or act_space is None) and spec is not None:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                probe = gym.make(spec)
+        except Exception:  # noqa: BLE001  (any env error: the spaces are then unknown, not fatal)
+            probe = None
+        if probe is not None:
+            obs_space, act_space = obs_space or probe.observation_space, act_space or probe.action_space
+            probe.close()
+    if obs_space is None or tuple(obs_space.shape) != demos.obs_shape:
+        obs_space = _box(demos.obs_shape)
+    if act_space is None or tuple(act_space.shape) != demos.action_shape:
+        act_space = _box(demos.action_shape)
+    return obs_space, act_space, spec
 
 
 def _episode_attrs(episode: EpisodeInfo) -> dict[str, Any]:
@@ -413,14 +482,21 @@ def _replace(tmp: Path, target: Path) -> None:
 
 # -- loading -------------------------------------------------------------------------------------
 def load_demonstrations(
-    path: str | os.PathLike, env: str | gym.Env | Any | None = None
+    path: str | os.PathLike, env: str | gym.Env | Any | None = None, label: str | None = None
 ) -> Demonstrations:
-    """Read and validate a dataset written by :func:`save_demonstrations`.
+    """Read and validate a dataset: one written by :func:`save_demonstrations`, or any Minari
+    dataset directory (HDF5) with flat Box observations and actions.
 
     Checks, each failing with a one-line :class:`MixgailError` that names ``path``: the path
-    exists and is a mixgail dataset of a supported version; the data file opens (not corrupt or
-    truncated); every episode's arrays have consistent lengths and shapes; no NaN or inf; and,
-    when ``env`` is given (an env id, env or vector env), observation and action shapes fit it.
+    exists and is a mixgail dataset of a supported version or a Minari dataset that records its
+    env (``env_spec``); the data file opens (not corrupt or truncated); every episode's arrays
+    have consistent lengths and shapes; no NaN or inf; and, when ``env`` is given (an env id,
+    env or vector env), the dataset comes from that env and its shapes fit it.
+
+    ``label`` ("expert" / "negative") labels a dataset that has none (a Minari dataset not made
+    by mixgail); a mixgail dataset keeps its own label. The episodes of such a dataset get the
+    complete-episode facts from its arrays: return = sum of rewards, length = stored steps,
+    crashed = terminated with the info crash flag set where the dataset stores one.
     """
     import h5py
 
@@ -429,28 +505,29 @@ def load_demonstrations(
         raise MixgailError(f"{root}: dataset not found")
     if not root.is_dir() or not (root / _METADATA_FILE).is_file():
         raise MixgailError(f"{root}: not a mixgail dataset (expected a directory with {_METADATA_FILE})")
-    meta = _read_metadata(root)
-    info = meta["mixgail"]
+    meta = _read_json(root)
+    info = _dataset_facts(meta, root, label)
     obs_shape, action_shape = tuple(info["obs_shape"]), tuple(info["action_shape"])
     data_file = root / _DATA_FILE
     if not data_file.is_file():
         raise MixgailError(f"{root}: data file {_DATA_FILE} is missing")
     try:
         with h5py.File(data_file, "r") as handle:
-            episodes, arrays = _read_episodes(handle, int(meta["total_episodes"]), root)
+            episodes, arrays, infos = _read_episodes(handle, int(meta["total_episodes"]), root, info)
     except MixgailError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise MixgailError(f"{root}: corrupt or truncated data file ({message})") from None
     obs, actions, next_obs, rewards, terminated, truncated, episode_id = arrays
-    if obs.shape[1:] != obs_shape or actions.shape[1:] != action_shape:
+    if obs_shape and (obs.shape[1:] != obs_shape or actions.shape[1:] != action_shape):
         raise MixgailError(
             f"{root}: arrays have shapes {obs.shape[1:]}/{actions.shape[1:]}, metadata says "
             f"{obs_shape}/{action_shape}"
         )
     if obs.shape[0] != int(info["num_pairs"]):
         raise MixgailError(f"{root}: holds {obs.shape[0]} pairs, metadata says {info['num_pairs']}")
+    spaces = _stored_spaces(meta, obs.shape[1:], actions.shape[1:])
     try:
         demos = Demonstrations(
             obs=obs,
@@ -469,6 +546,10 @@ def load_demonstrations(
                 ScoreReference.from_dict(info["score_reference"], where=f"{root}: score_reference")
                 if info.get("score_reference") is not None else None
             ),
+            infos=infos[0],
+            reset_infos=infos[1],
+            observation_space=spaces[0],
+            action_space=spaces[1],
         )
     except MixgailError as exc:
         raise MixgailError(f"{root}: {str(exc).removeprefix('demonstrations: ')}") from None
@@ -477,14 +558,99 @@ def load_demonstrations(
     return demos
 
 
-def _read_metadata(root: Path) -> dict[str, Any]:
+def _read_json(root: Path) -> dict[str, Any]:
     try:
         meta = json.loads((root / _METADATA_FILE).read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MixgailError(f"{root}: corrupt {_METADATA_FILE} ({exc})") from None
-    info = meta.get("mixgail") if isinstance(meta, dict) else None
-    if not isinstance(info, dict) or info.get("format") != FORMAT_NAME:
-        raise MixgailError(f"{root}: not a mixgail dataset (no mixgail format marker in {_METADATA_FILE})")
+    if not isinstance(meta, dict):
+        raise MixgailError(f"{root}: {_METADATA_FILE} is not a JSON object")
+    return meta
+
+
+def _is_mixgail(meta: dict[str, Any]) -> bool:
+    info = meta.get("mixgail")
+    return isinstance(info, dict) and info.get("format") == FORMAT_NAME
+
+
+def _dataset_facts(meta: dict[str, Any], root: Path, label: str | None) -> dict[str, Any]:
+    """The dataset-level fields under ``metadata.json["mixgail"]``: read for a mixgail dataset,
+    derived from Minari's own keys for any other Minari dataset (``obs_shape`` empty: taken
+    from the arrays)."""
+    if _is_mixgail(meta):
+        return _read_metadata_info(meta, root)
+    if "total_episodes" not in meta or "total_steps" not in meta:
+        raise MixgailError(
+            f"{root}: not a mixgail dataset nor a Minari one (no mixgail format marker, no Minari "
+            f"total_episodes / total_steps in {_METADATA_FILE})"
+        )
+    if meta.get("data_format", "hdf5") != "hdf5":
+        raise MixgailError(f"{root}: Minari data format {meta.get('data_format')!r} is not supported (hdf5 only)")
+    env_id, env_kwargs = _foreign_env(meta, root)
+    if label is None:
+        raise MixgailError(
+            f"{root}: a Minari dataset not made by mixgail carries no expert/negative label; give it one "
+            "(mixgail train: --expert PATH / --negative PATH; Python: load_demonstrations(path, label=...))"
+        )
+    if label not in LABELS:
+        raise MixgailError(f"label must be one of {', '.join(LABELS)}, got {label!r}")
+    if not isinstance(meta.get("total_episodes"), int) or not isinstance(meta.get("total_steps"), int):
+        raise MixgailError(f"{root}: {_METADATA_FILE} total_episodes / total_steps are not integers")
+    ours = meta.get("mixgail") if isinstance(meta.get("mixgail"), dict) else {}
+    return {
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "label": label,
+        "num_pairs": meta["total_steps"],
+        "obs_shape": (),
+        "action_shape": (),
+        "created_by": f"minari {meta.get('minari_version', '?')}",
+        "source": f"minari({meta.get('dataset_id', root.name)}: {meta.get('algorithm_name') or 'unknown policy'})",
+        "score_reference": ours.get("score_reference"),  # mixgail datasets add-reference writes it here
+    }
+
+
+def _foreign_env(meta: dict[str, Any], root: Path) -> tuple[str, dict[str, Any]]:
+    """The env id and non-default kwargs a Minari dataset records in ``env_spec`` (JSON only)."""
+    try:
+        spec = json.loads(meta["env_spec"])
+        env_id = str(spec["id"])
+        kwargs = dict(spec.get("kwargs") or {})
+    except (KeyError, TypeError, ValueError):
+        raise MixgailError(f"{root}: the Minari dataset records no env_spec, so its env is unknown") from None
+    try:
+        from mixgail.envs.make import resolve_env_id
+
+        defaults = gym.spec(resolve_env_id(env_id)).kwargs
+    except (MixgailError, gym.error.Error):
+        defaults = {}
+    # Only what differs from the registered env is the data's configuration (mixgail's env_kwargs).
+    return env_id, {k: v for k, v in kwargs.items() if k not in defaults or defaults[k] != v}
+
+
+def _stored_spaces(meta: dict[str, Any], obs_shape: tuple, action_shape: tuple) -> tuple[Any, Any]:
+    """The Box spaces in Minari's metadata (JSON), or None where missing, unbounded (datasets
+    written before issue 14) or not a Box of the stored shape."""
+    result = []
+    for key, shape in (("observation_space", obs_shape), ("action_space", action_shape)):
+        space = None
+        try:
+            raw = meta.get(key)
+            d = json.loads(raw) if isinstance(raw, str) else raw
+            if isinstance(d, dict) and d.get("type") == "Box" and tuple(d.get("shape", ())) == tuple(shape):
+                dtype = np.dtype(d.get("dtype", "float32"))
+                low = np.asarray(d["low"], dtype=dtype).reshape(shape)
+                high = np.asarray(d["high"], dtype=dtype).reshape(shape)
+                if np.isfinite(low).any() or np.isfinite(high).any():
+                    space = gym.spaces.Box(low, high, shape=shape, dtype=dtype)
+        except (TypeError, ValueError, KeyError):
+            space = None
+        result.append(space)
+    return result[0], result[1]
+
+
+def _read_metadata_info(meta: dict[str, Any], root: Path) -> dict[str, Any]:
+    info = meta["mixgail"]
     version = info.get("format_version")
     if not isinstance(version, int) or version > FORMAT_VERSION or version < 1:
         raise MixgailError(
@@ -495,25 +661,42 @@ def _read_metadata(root: Path) -> dict[str, Any]:
     missing = [key for key in required if key not in info]
     if missing or not isinstance(meta.get("total_episodes"), int):
         raise MixgailError(f"{root}: {_METADATA_FILE} lacks {', '.join(missing) or 'total_episodes'}")
-    return meta
+    return info
 
 
-def _read_episodes(handle: Any, num_episodes: int, root: Path) -> tuple[list[EpisodeInfo], tuple]:
-    """Read every ``episode_<i>`` group into flat arrays; checks each episode's lengths."""
+def _read_episodes(
+    handle: Any, num_episodes: int, root: Path, facts: dict[str, Any]
+) -> tuple[list[EpisodeInfo], tuple, tuple[dict[str, np.ndarray], dict[str, np.ndarray]]]:
+    """Read every ``episode_<i>`` group into flat arrays; checks each episode's lengths.
+
+    Returns the episodes, the flat arrays and (step infos (N,), reset infos (E,)) per key. A
+    mixgail dataset's episode attributes give each :class:`EpisodeInfo`; for any other Minari
+    dataset they are derived from the arrays (:func:`load_demonstrations`).
+    """
     episodes: list[EpisodeInfo] = []
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "act", "next", "rew", "term", "trunc", "id")}
+    step_infos: list[dict[str, np.ndarray]] = []
+    reset_infos: list[dict[str, float]] = []
     if num_episodes < 1:
         raise MixgailError(f"{root}: the dataset holds no episodes")
     for index in range(num_episodes):
         group = handle.get(f"episode_{index}")
         if group is None:
             raise MixgailError(f"{root}: episode_{index} is missing from {_DATA_FILE}")
+        for key in ("observations", "actions"):
+            if key not in group:
+                raise MixgailError(f"{root}: episode_{index} has no {key} (mixgail needs state-action pairs)")
+            if not hasattr(group[key], "shape") or len(group[key].shape) != 2 or group[key].dtype.kind not in "biuf":
+                raise MixgailError(
+                    f"{root}: episode_{index} {key} are not one numeric (T, dim) array; mixgail needs flat Box "
+                    "observations and actions"
+                )
         observations = np.asarray(group["observations"][()], dtype=np.float32)
         actions = np.asarray(group["actions"][()], dtype=np.float32)
-        steps = actions.shape[0] if actions.ndim else 0
-        if observations.ndim != 2 or actions.ndim != 2 or observations.shape[0] != steps + 1 or steps < 1:
+        steps = actions.shape[0]
+        if observations.shape[0] != steps + 1 or steps < 1:
             raise MixgailError(
-                f"{root}: episode_{index} has {observations.shape[0] if observations.ndim else 0} "
+                f"{root}: episode_{index} has {observations.shape[0]} "
                 f"observations for {steps} actions (expected actions + 1)"
             )
         columns = {}
@@ -522,9 +705,12 @@ def _read_episodes(handle: Any, num_episodes: int, root: Path) -> tuple[list[Epi
             if column.shape != (steps,):
                 raise MixgailError(f"{root}: episode_{index} {key} has shape {column.shape}, expected ({steps},)")
             columns[key] = column
+        step, first = _episode_infos(group, steps)
+        step_infos.append(step)
+        reset_infos.append(first)
         attrs = group.attrs
-        episodes.append(
-            EpisodeInfo(
+        if "label" in attrs:  # written by mixgail
+            episode = EpisodeInfo(
                 label=str(attrs["label"]),
                 episode_return=float(attrs["return"]),
                 length=int(attrs["length"]),
@@ -534,7 +720,18 @@ def _read_episodes(handle: Any, num_episodes: int, root: Path) -> tuple[list[Epi
                 cut=bool(attrs["cut"]),
                 env_index=int(attrs.get("env_index", 0)),
             )
-        )
+        else:
+            terminated = bool(columns["terminations"][-1])
+            flags = [step[key][-1] for key in CRASH_INFO_KEYS if key in step and np.isfinite(step[key][-1])]
+            episode = EpisodeInfo(
+                label=str(facts["label"]),
+                episode_return=float(np.sum(columns["rewards"], dtype=np.float64)),
+                length=steps,
+                crashed=terminated and (not flags or any(f > 0 for f in flags)),  # collect's crash rule
+                source=str(facts.get("source", "minari")),
+                seed=int(attrs["seed"]) if "seed" in attrs else None,
+            )
+        episodes.append(episode)
         parts["obs"].append(observations[:-1])
         parts["next"].append(observations[1:])
         parts["act"].append(actions)
@@ -543,7 +740,31 @@ def _read_episodes(handle: Any, num_episodes: int, root: Path) -> tuple[list[Epi
         parts["trunc"].append(columns["truncations"].astype(bool))
         parts["id"].append(np.full(steps, index, dtype=np.int64))
     flat = tuple(np.concatenate(parts[k]) for k in ("obs", "act", "next", "rew", "term", "trunc", "id"))
-    return episodes, flat
+    keys = sorted({k for row in step_infos for k in row})
+    infos = {k: np.concatenate([row.get(k, np.full(len(a), np.nan)) for row, a in zip(step_infos, parts["act"])])
+             for k in keys}  # fmt: skip
+    firsts = {k: np.array([row.get(k, np.nan) for row in reset_infos], np.float64) for k in keys}
+    return episodes, flat, (infos, firsts)
+
+
+def _episode_infos(group: Any, steps: int) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """An episode's numeric per-step infos: Minari's T+1 entries (the first from the reset) or
+    T (then the reset's is NaN). Nested, non-numeric or other-length entries are skipped."""
+    step: dict[str, np.ndarray] = {}
+    first: dict[str, float] = {}
+    infos = group.get("infos")
+    if infos is None or not hasattr(infos, "keys"):
+        return step, first
+    for key in infos.keys():
+        item = infos[key]
+        if not hasattr(item, "dtype") or item.dtype.kind not in "biuf" or len(item.shape) != 1:
+            continue
+        values = np.asarray(item[()], dtype=np.float64)
+        if values.shape[0] == steps + 1:
+            first[key], step[key] = float(values[0]), values[1:]
+        elif values.shape[0] == steps:
+            first[key], step[key] = math.nan, values
+    return step, first
 
 
 def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False) -> Path:
@@ -553,15 +774,19 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
     Minari's id-based tools (``minari list local``, ``minari.load_dataset``) look for it. Returns
     the new directory. Raises :class:`MixgailError` on a malformed id or an existing id.
     """
-    from minari.dataset.minari_dataset import parse_dataset_id
+    from minari.dataset.minari_dataset import DATASET_ID_RE, parse_dataset_id
     from minari.namespace import create_namespace, list_local_namespaces
     from minari.storage.datasets_root_dir import get_dataset_path
 
-    load_demonstrations(path)  # validate before copying
-    try:
-        namespace = parse_dataset_id(dataset_id)[0]
-    except ValueError as exc:
-        raise MixgailError(str(exc).split(". ")[0]) from None
+    load_demonstrations(path, label="expert")  # validate before copying (any label will do)
+    # Minari's parser accepts an id without -vN and then fails on int(None) (issue 14).
+    match = DATASET_ID_RE.fullmatch(dataset_id)
+    if match is None or match.group("version") is None:
+        raise MixgailError(
+            f"Malformed dataset ID {dataset_id!r}: Minari ids look like (namespace/)name-vN, "
+            "e.g. mixgail/rccar-expert-v0"
+        )
+    namespace = parse_dataset_id(dataset_id)[0]
     destination = Path(get_dataset_path(dataset_id))
     if destination.exists() and not force:
         raise MixgailError(f"Minari dataset {dataset_id} already exists at {destination} (pass --force)")
@@ -579,6 +804,35 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return destination
+
+
+def to_transitions(ds: Demonstrations | str | os.PathLike | Any) -> dict[str, np.ndarray]:
+    """The dataset as the fields of imitation's ``Transitions``, without importing imitation.
+
+    ``ds`` is a :class:`Demonstrations`, a dataset path, or a ``minari.MinariDataset``. Returns
+    ``obs`` (N, D), ``acts`` (N, A), ``next_obs`` (N, D) float32, ``dones`` (N,) bool (True on
+    an episode's last pair when the env terminated it, as imitation's ``flatten_trajectories``
+    sets it from ``Trajectory.terminal``; a truncation is not done) and ``infos`` (N,) an object
+    array of dicts, the per-step infos the dataset stores (the crash flag, progress; empty
+    dicts where none). ``imitation.data.types.Transitions(**to_transitions(ds))`` builds one.
+    """
+    if not isinstance(ds, Demonstrations):
+        storage = getattr(ds, "storage", None)  # a minari.MinariDataset
+        path = getattr(storage, "data_path", None) if storage is not None else ds
+        # The label is not part of a transition; it only lets a dataset without one load.
+        ds = load_demonstrations(path, label="expert")
+    keys = list(ds.infos)
+    columns = [ds.infos[k] for k in keys]
+    infos = np.empty(ds.num_pairs, dtype=object)
+    for i in range(ds.num_pairs):
+        infos[i] = {k: float(c[i]) for k, c in zip(keys, columns) if not math.isnan(c[i])}
+    return {
+        "obs": ds.obs.copy(),
+        "acts": ds.actions.copy(),
+        "next_obs": ds.next_obs.copy(),
+        "dones": ds.terminated.copy(),
+        "infos": infos,
+    }
 
 
 def episode_ends(demos: Demonstrations) -> dict[str, int]:
@@ -629,13 +883,16 @@ def _reference_summary(ref: ScoreReference | None) -> dict[str, Any]:
 
 def store_score_reference(path: str | os.PathLike, reference: ScoreReference) -> None:
     """Write ``reference`` into the dataset's metadata.json (atomically; the data file is not
-    touched). The dataset must be a valid expert dataset."""
+    touched). The dataset must be a valid expert dataset, or a Minari dataset not made by
+    mixgail (which then counts as expert data; the reference goes under its "mixgail" key)."""
     from mixgail.checkpoint import atomic_write_text
 
     root = Path(path)
-    demos = load_demonstrations(root)
+    demos = load_demonstrations(root, label="expert")  # a Minari dataset not made by mixgail: as expert data
     if demos.label != "expert":
         raise MixgailError(f"{root}: a score reference belongs to an expert dataset, this one is {demos.label!r}")
-    meta = _read_metadata(root)
+    meta = _read_json(root)
+    if not isinstance(meta.get("mixgail"), dict):
+        meta["mixgail"] = {}
     meta["mixgail"]["score_reference"] = reference.to_dict()
     atomic_write_text(root / _METADATA_FILE, json.dumps(meta))

@@ -46,6 +46,9 @@ class RolloutState:
     """torch RNG for policy sampling (None: torch's global RNG)."""
     env_steps: int = 0
     """Total env steps (summed over sub-envs) collected with this state."""
+    info: dict[str, Any] | None = None
+    """The vector info that came with ``obs`` (from the reset or the last step); read only by
+    rollouts that record ``info_keys`` (not part of trainer checkpoints)."""
 
     @classmethod
     def start(
@@ -55,7 +58,7 @@ class RolloutState:
         generator: torch.Generator | None = None,
     ) -> RolloutState:
         """Reset ``env`` (sub-env i seeded with ``seed + i``) and start counting episodes."""
-        obs, _ = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed)
         num_envs = env.num_envs
         if seed is not None and generator is None:
             generator = torch.Generator().manual_seed(int(seed))
@@ -64,7 +67,21 @@ class RolloutState:
             episode_return=np.zeros(num_envs, np.float64),
             episode_length=np.zeros(num_envs, np.int64),
             generator=generator,
+            info=info,
         )
+
+
+def _info_column(info: dict[str, Any] | None, key: str, num_envs: int) -> np.ndarray:
+    """(B,) float64 values of a per-env scalar info entry; NaN where absent or masked out."""
+    out = np.full(num_envs, np.nan)
+    if not isinstance(info, dict) or key not in info:
+        return out
+    values = np.asarray(info[key])
+    if values.shape != (num_envs,) or values.dtype.kind not in "biuf":
+        return out
+    mask = np.asarray(info.get(f"_{key}", np.ones(num_envs, bool)), dtype=bool)
+    out[mask] = values[mask]
+    return out
 
 
 def _final_obs(info: dict[str, Any], ended: np.ndarray, obs_dim: int) -> np.ndarray:
@@ -109,6 +126,7 @@ def collect_rollout(
     state: RolloutState,
     driver: Driver | None = None,
     update_normalizer: bool = True,
+    info_keys: tuple[str, ...] = (),
 ) -> RolloutBatch:
     """Step ``env`` ``num_steps`` times (T) with all B sub-envs and return the batch.
 
@@ -125,6 +143,8 @@ def collect_rollout(
             rollout, so every action in the batch was taken with the same statistics; the
             stored ``log_probs`` therefore refer to the pre-update normaliser (recompute old
             log-probs with the current one before a policy step).
+        info_keys: per-env scalar info entries to record step by step (``obs_info`` and
+            ``step_info`` of the batch; dataset collection keeps the crash flag and progress).
 
     Returns:
         A :class:`RolloutBatch` with ``rewards["env"]`` the true reward.
@@ -155,10 +175,14 @@ def collect_rollout(
     ep_lengths: list[int] = []
     ep_envs: list[int] = []
     ep_infos: list[dict[str, float]] = []
+    obs_info = {k: np.full((num_steps, num_envs), np.nan) for k in info_keys}
+    step_info = {k: np.full((num_steps, num_envs), np.nan) for k in info_keys}
 
     obs = state.obs
     for t in range(num_steps):
         obs_buf[t] = obs
+        for key in info_keys:
+            obs_info[key][t] = _info_column(state.info, key, num_envs)
         if driver is None:
             actions, log_probs = policy.sample(obs, state.generator)  # type: ignore[union-attr]
             log_probs_buf[t] = log_probs
@@ -182,6 +206,12 @@ def collect_rollout(
         state.episode_return += rewards
         state.episode_length += 1
         ended = terminated | truncated
+        for key in info_keys:
+            # Same-step autoreset: an ended sub-env's info is its reset's, its step's is final_info.
+            step_info[key][t] = np.where(
+                ended, _info_column(info.get("final_info"), key, num_envs), _info_column(info, key, num_envs)
+            )
+        state.info = info
         if ended.any():
             idx = np.flatnonzero(ended)
             # Bootstrap target: the episode's last observation, not the next episode's first.
@@ -214,4 +244,6 @@ def collect_rollout(
         episode_lengths=np.asarray(ep_lengths, np.int64),
         episode_env_index=np.asarray(ep_envs, np.int64),
         episode_info=episode_info,
+        obs_info=obs_info,
+        step_info=step_info,
     )

@@ -536,8 +536,8 @@ def train_adversarial(config: AdversarialConfig, out_dir: str | os.PathLike, res
         raise MixgailError("an expert dataset is required (--expert PATH)")
     if config.uses_negative and not config.negative:
         raise MixgailError(f"{config.algo} needs a negative dataset (--negative PATH)")
-    expert = load_demonstrations(config.expert, env=config.env)
-    negative = load_demonstrations(config.negative, env=config.env) if config.uses_negative else None
+    expert = load_demonstrations(config.expert, env=config.env, label="expert")
+    negative = load_demonstrations(config.negative, env=config.env, label="negative") if config.uses_negative else None
     trainer = AdversarialTrainer(config, expert, negative, out_dir)
     if resume:
         trainer.resume()

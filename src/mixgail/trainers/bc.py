@@ -129,7 +129,7 @@ def train_bc(
         if expert is None:
             if not config.expert:
                 raise MixgailError("behaviour cloning needs an expert dataset (--expert PATH)")
-            expert = load_demonstrations(config.expert, env=probe)
+            expert = load_demonstrations(config.expert, env=probe, label="expert")
         if expert.label != "expert":
             raise MixgailError(f"{config.expert or 'the dataset'} is labelled {expert.label!r}, not 'expert'")
         policy = Policy.for_env(
