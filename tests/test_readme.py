@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -31,3 +33,103 @@ def test_ci_runs_the_readme_test_command() -> None:
 def test_constraints_pin_torch() -> None:
     pins = (ROOT / "constraints.txt").read_text()
     assert re.search(r"^torch==\d+\.\d+\.\d+$", pins, flags=re.MULTILINE)
+
+
+# -- the tour runs as written (issue 14) ---------------------------------------------------------
+# Small sizes, substituted into the README's text so that the tour runs in seconds; every key
+# must occur in the README (a renamed size fails here rather than running at full size).
+PYTHON_SIZES = {"2255": "300", "100_000": "2_048"}
+CLI_SIZES = {
+    "--steps 60000": "--steps 12288",  # the PPO expert still reaches its checkpoint policy_12288.pt
+    "--pairs 4510": "--pairs 600",
+    "--pairs 2255": "--pairs 300",
+    "--steps 500000": "--steps 2048",
+    # RCCar-v0 for the experiment: on Racing-v0 a policy trained for seconds stalls rather than
+    # crashes, so it would give no negative demonstrations.
+    "table1 --env mixgail/Racing-v0 --seeds 5": "table1 --env mixgail/RCCar-v0 --seeds 1 --steps 4096 --workers 1",
+    "--out drive.gif": "--max-steps 50 --out drive.gif",
+}
+
+
+def _tour() -> str:
+    text = (ROOT / "README.md").read_text()
+    return text.split("## A short tour", 1)[1].split("\n## ", 1)[0]
+
+
+def _blocks(text: str, language: str) -> list[str]:
+    """The fenced blocks opened with ```LANGUAGE ("" for a bare fence), in order."""
+    blocks, current, lang = [], None, None
+    for line in text.splitlines(keepends=True):
+        if line.startswith("```"):
+            if current is None:
+                current, lang = [], line[3:].strip()
+            else:
+                if lang == language:
+                    blocks.append("".join(current))
+                current = None
+        elif current is not None:
+            current.append(line)
+    return blocks
+
+
+def _shrink(text: str, sizes: dict[str, str]) -> str:
+    for old, new in sizes.items():
+        assert old in text, f"the README no longer says {old!r}: update the sizes in tests/test_readme.py"
+        text = text.replace(old, new)
+    return text
+
+
+def _cli_commands(block: str) -> list[list[str]]:
+    import shlex
+
+    joined = block.replace("\\\n", " ")
+    commands = []
+    for line in joined.splitlines():
+        words = shlex.split(line, comments=True)
+        if words:
+            assert words[0] == "mixgail", line
+            commands.append(words[1:])
+    return commands
+
+
+def test_the_python_tour_runs(tmp_path, monkeypatch) -> None:
+    blocks = _blocks((ROOT / "README.md").read_text(), "python")
+    assert blocks, "the README has no Python block"
+    monkeypatch.chdir(tmp_path)
+    for index, block in enumerate(blocks):
+        code = _shrink(block, PYTHON_SIZES) if index == 0 else block
+        namespace: dict = {"__name__": "__readme__"}
+        exec(compile(code, f"README.md python block {index}", "exec"), namespace)  # noqa: S102
+    assert namespace["actions"].shape == (1, 1)
+    assert 0 < float(namespace["cor"][0]) < 1
+    assert set(namespace["fields"]) == {"obs", "acts", "next_obs", "dones", "infos"}
+    assert (tmp_path / "runs" / "mg" / "progress.csv").is_file()
+
+
+@pytest.fixture
+def small_experiments(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``mixgail experiment`` at test size on RCCar-v0: 600 pairs as the preset's base data size
+    (instead of 4,510), a 4,096-step PPO run for the negatives' source (instead of 60,000), 4
+    sub-envs and 2 evaluation episodes per run. The datasets and run configs are made in the
+    test's process, so patching the presets there is enough."""
+    from mixgail.experiments import presets
+
+    env = "mixgail/RCCar-v0"
+    monkeypatch.setitem(presets.ENV_BASE_PAIRS, env, 600)
+    monkeypatch.setitem(presets.NEGATIVE_TRAIN_STEPS, env, 4096)
+    monkeypatch.setitem(presets.DEFAULT_TRAIN, env, {**presets.DEFAULT_TRAIN[env], "num_envs": 4, "eval_episodes": 2})
+
+
+def test_the_cli_tour_runs(tmp_path, monkeypatch, capsys, small_experiments) -> None:
+    from mixgail.cli import main
+
+    blocks = _blocks(_tour(), "")
+    assert len(blocks) == 1, "the tour should have one command-line block"
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    for args in _cli_commands(_shrink(blocks[0], CLI_SIZES)):
+        code = main(args)
+        assert code == 0, f"mixgail {' '.join(args)} exited {code}: {capsys.readouterr().err}"
+    for path in ("runs/ppo/checkpoints/policy_12288.pt", "runs/mg/policy.pt", "runs/gail/policy.pt",
+                 "runs/t1/table.md", "drive.gif", "policy.onnx", "minari/mixgail/rccar-expert-v0"):  # fmt: skip
+        assert (tmp_path / path).exists(), path
