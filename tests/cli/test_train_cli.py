@@ -180,3 +180,17 @@ def test_further_config_options_reach_the_config_and_are_checked(tmp_path, capsy
     code = main(["train", "--algo", "bc", "--env", "RCCar-v0", "--expert", str(tmp_path / "none"),
                  "--steps", "10", "--out", str(tmp_path / "run"), "--num-envs", "4"])
     assert code == 1 and "--num-envs" in capsys.readouterr().err
+
+
+def test_gail_run_records_only_what_it_uses(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path) -> None:
+    """Issue 14: GAIL's config.json listed eta0 / eta_schedule; the closing line gave the budget."""
+    import json
+
+    out = tmp_path / "gail"
+    code, stdout, err = run(capsys, *train_args(expert_path, out, "--num-envs", "2", "--rollout-steps", "96",
+                                                "--eval-episodes", "2", algo="gail", steps="300"))  # fmt: skip
+    assert code == 0, err
+    config = json.loads((out / "config.json").read_text())
+    assert not {"eta0", "eta_schedule", "eta_decay", "alpha", "cor_form", "cor_offset", "negative"} & set(config)
+    assert config["steps"] == 300
+    assert stdout.startswith("gail: 384 env steps")  # two iterations of 2 x 96 steps: what ran
