@@ -343,7 +343,7 @@ def make_source(
     ``noise`` and target speed times ``speed_scale``; a checkpoint must hold a policy trained
     on ``env_id`` (raises MixgailError otherwise).
     """
-    from mixgail.envs.make import resolve_env_id
+    from mixgail.envs.make import canonical_env_id, resolve_env_id
 
     if noise < 0:
         raise MixgailError(f"--noise must be >= 0, got {noise}")
@@ -371,11 +371,7 @@ def make_source(
         observation_space=env.single_observation_space,
         action_space=env.single_action_space,
     )
-    try:
-        trained_on = resolve_env_id(loaded.env_id)
-    except MixgailError:
-        trained_on = loaded.env_id
-    if trained_on != resolve_env_id(env_id):
+    if canonical_env_id(loaded.env_id) != resolve_env_id(env_id):
         raise MixgailError(f"{path} is a policy for {loaded.env_id}, not for {env_id}")
     env_steps = loaded.metadata.get("env_steps")
     mode = "deterministic" if deterministic else "stochastic"

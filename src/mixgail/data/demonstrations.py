@@ -289,14 +289,10 @@ def check_fits_env(demos: Demonstrations, env: str | gym.Env | Any, where: str =
     error too. ``where`` names the file in the message. Raises :class:`MixgailError`.
     """
     if isinstance(env, str):
-        from mixgail.envs.make import resolve_env_id
+        from mixgail.envs.make import canonical_env_id, resolve_env_id
 
         spec_id = resolve_env_id(env)
-        try:
-            data_id = resolve_env_id(demos.env_id)
-        except MixgailError:  # collected on an env that is not registered here
-            data_id = demos.env_id
-        if spec_id != data_id:
+        if spec_id != canonical_env_id(demos.env_id):
             raise MixgailError(f"{where}: collected on {demos.env_id}, not on {env}")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

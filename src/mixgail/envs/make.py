@@ -106,6 +106,15 @@ def env_source_id(source: EnvSource) -> str:
         env.close()
 
 
+def canonical_env_id(env_id: str) -> str:
+    """``resolve_env_id(env_id)``, or ``env_id`` itself for an env not registered here (data
+    or a policy from elsewhere keeps its id, and compares unequal to every registered one)."""
+    try:
+        return resolve_env_id(env_id)
+    except MixgailError:
+        return env_id
+
+
 def make_vec_env(
     env_id: EnvSource, num_envs: int, seed: int | None = None, **env_kwargs: Any
 ) -> gym.vector.VectorEnv:

@@ -36,7 +36,7 @@ from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoi
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
 from mixgail.data.rollout import RolloutState, collect_rollout
-from mixgail.envs.make import EnvSource, check_env_source, make_vec_env, resolve_env_id
+from mixgail.envs.make import EnvSource, canonical_env_id, check_env_source, make_vec_env
 from mixgail.errors import MixgailError
 from mixgail.evaluation import EvalProtocol, eval_protocol, evaluate
 from mixgail.logging import RunLogger
@@ -500,11 +500,7 @@ def _check_data_env(expert: Demonstrations, negative: Demonstrations | None, env
     for name, demos in (("expert", expert), ("negative", negative)):
         if demos is None:
             continue
-        try:
-            data_id = resolve_env_id(demos.env_id)
-        except MixgailError:  # collected on an env that is not registered here
-            data_id = demos.env_id
-        if data_id != env_id:
+        if canonical_env_id(demos.env_id) != env_id:
             raise MixgailError(f"{name} dataset: collected on {demos.env_id}, but the env callable makes {env_id}")
 
 
