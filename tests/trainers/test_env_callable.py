@@ -64,3 +64,11 @@ def test_a_callable_of_another_env_is_refused(tmp_path, pendulum_expert) -> None
 def test_env_ids_still_work(pendulum_expert) -> None:
     run = mixgail.GAIL("Pendulum-v1", pendulum_expert, **SMALL)
     assert run.config.env == "Pendulum-v1"
+
+
+def test_a_callable_of_an_unregistered_env_is_checked_by_shapes(pendulum_expert) -> None:
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+
+    run = mixgail.GAIL(lambda: gym.wrappers.TimeLimit(PendulumEnv(), 200), pendulum_expert, **SMALL)
+    assert run.config.env == ""  # no spec: nothing to compare the data's env id with
+    assert run.train()["env_steps"] == 256
