@@ -206,3 +206,23 @@ def test_info_on_a_foreign_dataset(store: Path, capsys) -> None:
     assert main(["datasets", "info", str(path), "--label", "expert"]) == 0
     out = capsys.readouterr().out
     assert "120" in out and "Pendulum-v1" in out
+
+
+def test_train_takes_a_foreign_dataset_as_expert_once_it_has_a_reference(
+    store: Path, tmp_path: Path, capsys, pendulum_expert
+) -> None:
+    from mixgail.data.demonstrations import store_score_reference
+
+    expert = _foreign(store, "Pendulum-v1", seed=5)
+    out = tmp_path / "run"
+    args = ["train", "--algo", "gail", "--env", "Pendulum-v1", "--expert", str(expert), "--steps", "256",
+            "--num-envs", "2", "--rollout-steps", "128", "--eval-episodes", "2", "--out", str(out)]  # fmt: skip
+    # No score reference, and its source cannot be re-run: the message says how to add one.
+    _assert_one_line_error(main(args), capsys.readouterr().err, "mixgail datasets add-reference")
+    assert not out.exists()
+    # What `mixgail datasets add-reference PATH --policy ...` stores (here: the swing-up expert's).
+    store_score_reference(expert, pendulum_expert.score_reference)
+    assert load_demonstrations(expert, label="expert").score_reference == pendulum_expert.score_reference
+    code = main(args)
+    assert code == 0, capsys.readouterr().err
+    assert (out / "policy.pt").is_file()

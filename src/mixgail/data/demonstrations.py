@@ -586,7 +586,7 @@ def _dataset_facts(meta: dict[str, Any], root: Path, label: str | None) -> dict[
     if label is None:
         raise MixgailError(
             f"{root}: a Minari dataset not made by mixgail carries no expert/negative label; give it one "
-            "(mixgail train: --expert PATH / --negative PATH; Python: load_demonstrations(path, label=...))"
+            "(mixgail train: --expert PATH / --negative PATH; datasets info: --label; Python: label=...)"
         )
     if label not in LABELS:
         raise MixgailError(f"label must be one of {', '.join(LABELS)}, got {label!r}")
