@@ -226,3 +226,44 @@ def test_train_takes_a_foreign_dataset_as_expert_once_it_has_a_reference(
     code = main(args)
     assert code == 0, capsys.readouterr().err
     assert (out / "policy.pt").is_file()
+
+
+class _WallEnv(gym.Env):
+    """x += 0.3 a; |x| > 1 is a crash (terminated, info collision); progress = |x|."""
+
+    observation_space = gym.spaces.Box(-5.0, 5.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = 0.0
+        return np.array([self.x], np.float32), {"collision": False, "progress": 0.0}
+
+    def step(self, action):
+        self.x += 0.3 * float(np.asarray(action).reshape(-1)[0])
+        crashed = abs(self.x) > 1.0
+        return np.array([self.x], np.float32), 1.0, crashed, False, {"collision": crashed, "progress": abs(self.x)}
+
+
+def test_infos_through_gymnasiums_sync_vector_env(tmp_path: Path) -> None:
+    """Same-step autoreset in SyncVectorEnv: the step's info is in final_info at an episode's end,
+    the reset's info is what comes with the next episode's first observation."""
+    from mixgail.data.collect import DemoSource, collect_demonstrations
+    from mixgail.envs.make import make_vec_env
+
+    env_id = "mixgail-test/MinariWall-v0"
+    if env_id not in gym.registry:
+        gym.register(env_id, entry_point=_WallEnv, max_episode_steps=40)
+    env = make_vec_env(env_id, 2)
+    push = DemoSource("push", driver=lambda obs: np.ones((len(obs), 1), np.float32))
+    demos = collect_demonstrations(env, push, 8, "negative", seed=0, env_id=env_id)
+    env.close()
+    path = save_demonstrations(demos, tmp_path / "wall")
+    import minari
+
+    episodes = list(minari.MinariDataset(path).iterate_episodes())
+    assert [len(ep.actions) for ep in episodes] == [4, 4]  # 0.3, 0.6, 0.9, 1.2: the crash on step 4
+    for ep in episodes:
+        np.testing.assert_array_equal(ep.infos["collision"], [0, 0, 0, 0, 1])
+        np.testing.assert_allclose(ep.infos["progress"], [0.0, 0.3, 0.6, 0.9, 1.2], atol=1e-6)
+    assert to_transitions(path)["infos"][3] == {"collision": 1.0, "progress": pytest.approx(1.2)}
