@@ -1,7 +1,8 @@
 """Command-line entry point ``mixgail``.
 
-User mistakes (:class:`~mixgail.errors.MixgailError`, missing files) are printed as one line
-on stderr with exit status 1; anything else is a bug and keeps its traceback.
+User mistakes (:class:`~mixgail.errors.MixgailError`, missing files, usage errors such as a
+non-numeric value or an unknown option) are printed as one line on stderr with exit status 1;
+``--help`` still shows Typer's full usage. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -24,16 +25,40 @@ def _load_commands() -> None:
                 raise
 
 
+def _click_exceptions():
+    try:
+        from typer._click import exceptions  # Typer >= 0.20 vendors its own click
+    except ImportError:
+        from click import exceptions
+    return exceptions
+
+
+def _usage_line(exc: Exception) -> str:
+    """Click's usage error as one line that points at the command's --help."""
+    ctx = getattr(exc, "ctx", None)
+    where = ctx.command_path if ctx is not None else "mixgail"
+    message = " ".join(exc.format_message().split())  # type: ignore[attr-defined]
+    return f"{message} (see '{where} --help')"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (also used as the console script)."""
     from mixgail.errors import MixgailError
 
+    click_errors = _click_exceptions()
+
     _load_commands()
     try:
-        # Standalone mode: Typer prints usage errors itself and raises SystemExit.
-        app(args=argv, prog_name="mixgail")
+        # Not standalone: usage errors come back here as exceptions instead of Typer's usage
+        # box and exit 2, so that every mistake reads the same (one line, exit 1).
+        code = app(args=argv, prog_name="mixgail", standalone_mode=False)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except click_errors.UsageError as exc:
+        if not exc.format_message().strip():  # no_args_is_help: the help has been printed
+            return 0
+        print(f"error: {_usage_line(exc)}", file=sys.stderr)
+        return 1
     except MixgailError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -43,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":
