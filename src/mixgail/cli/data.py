@@ -41,19 +41,22 @@ def collect(
     max_env_steps: int | None = typer.Option(
         None, "--max-env-steps", help="Give up after this many env steps (default 20 * pairs + 100 episodes)."
     ),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing dataset at --out."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing mixgail dataset at --out (nothing else is ever replaced)."),
 ) -> None:
     """Collect exactly N state-action pairs with per-episode metadata into a dataset."""
     from mixgail.data.collect import collect as collect_pairs
     from mixgail.data.demonstrations import save_demonstrations
 
-    if out.exists() and not force:  # fail before spending time on collection
-        raise MixgailError(f"{out} already exists (pass --force to overwrite)")
+    from mixgail.outputs import check_output, replace_message
+
+    replacing = check_output(out, "dataset", force=force)  # fail before spending time on collection
     demos = collect_pairs(
         env, policy, pairs, label, seed, noise=noise, speed_scale=speed_scale,
         deterministic=deterministic, crashed_only=crashed_only, num_envs=num_envs,
         max_env_steps=max_env_steps,
     )  # fmt: skip
+    if replacing:
+        typer.echo(replace_message(out, "dataset"), err=True)
     save_demonstrations(demos, out, force=force)
     typer.echo(
         f"wrote {out}: {demos.num_pairs} {demos.label} pairs, {demos.num_episodes} episodes, "

@@ -18,12 +18,17 @@ def render(
     max_steps: int = typer.Option(0, "--max-steps", help="Stop after this many steps (default: the env's time limit)."),
     track: str = typer.Option("", "--track", help="Track name (default: the env's default track)."),
     every: int = typer.Option(1, "--every", help="Keep every N-th frame (smaller files for long drives)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing animation at --out (nothing else is ever replaced)."),
 ) -> None:
     """Drive one episode with the scripted driver or a trained policy and write a top-view animation."""
     from mixgail.envs.render import record_drive
+    from mixgail.outputs import check_output, replace_message
 
+    replacing = check_output(out, "animation", force=force)  # before the drive
     if policy != "scripted" and not Path(policy).is_file():
         raise FileNotFoundError(2, "No such file or directory", policy)
+    if replacing:
+        typer.echo(replace_message(out, "animation"), err=True)
     rec = record_drive(
         env or (None if policy != "scripted" else "mixgail/RCCar-v0"),
         policy,

@@ -2,35 +2,13 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import typer
 
 from mixgail.cli.app import app
 from mixgail.errors import MixgailError
-
-RUN_MARKERS = ("config.json", "progress.csv", "state.pt")
-"""Files that mark a directory as a run: only such a directory is replaced by --force."""
-
-
-def _prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
-    """Refuse to touch an existing non-empty directory unless --force (replace) or --resume."""
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise MixgailError(f"{out} exists and is not a directory")
-    if resume:
-        if not (out / "state.pt").is_file():
-            raise MixgailError(f"cannot resume: {out / 'state.pt'} does not exist")
-        return
-    if not any(out.iterdir()):
-        return
-    if not force:
-        raise MixgailError(f"{out} already exists and is not empty (pass --force to overwrite)")
-    if not any((out / marker).exists() for marker in RUN_MARKERS):
-        raise MixgailError(f"{out} is not a mixgail run directory; refusing to overwrite it with --force")
-    shutil.rmtree(out)
+from mixgail.outputs import prepare_run_dir
 
 
 @app.command()
@@ -78,6 +56,7 @@ def expert(
         **{k: v for k, v in overrides.items() if v is not None},
     )  # fmt: skip
     config.validate()
+    prepare_run_dir(out, resume, force, checkpoint="state.pt", log=lambda line: typer.echo(line, err=True))
     if resume:
         from mixgail.checkpoint import load_checkpoint
 
@@ -86,7 +65,6 @@ def expert(
             raise MixgailError(f"{out} holds a run of {saved.env} / {saved.algo} / seed {saved.seed}; "
                                "resume it with the same --env, --algo and --seed")
         config = ExpertConfig.from_dict({**_asdict(saved), "steps": steps})
-    _prepare_out_dir(out, resume, force)
     policy_path = train_expert(config, out, resume=resume)
     typer.echo(f"wrote {policy_path}")
 

@@ -10,7 +10,6 @@ adversarial methods.
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,10 +17,9 @@ import typer
 
 from mixgail.cli.app import app
 from mixgail.errors import MixgailError
+from mixgail.outputs import prepare_run_dir
 
 TRAIN_ALGOS = ("gail", "mixgail", "mixgail-gradient", "bc")
-RUN_MARKERS = ("config.json", "progress.csv")
-"""Files that mark a directory as a mixgail run (only such a directory is replaced by --force)."""
 
 
 @dataclass(frozen=True)
@@ -81,28 +79,10 @@ class TrainOptions:
             raise MixgailError("--algo gail does not use negative demonstrations (drop --negative)")
 
 
-def prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
-    """Apply the output-directory rules before anything is written.
-
-    A missing or empty directory is fine. An existing run needs ``--resume`` (continue it) or
-    ``--force`` (replace it); ``--force`` only ever deletes a directory that holds a mixgail run
-    (a config.json or progress.csv), never an arbitrary one.
-    """
-    if resume:
-        if not out.is_dir():
-            raise MixgailError(f"nothing to resume: {out} does not exist")
-        return
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise MixgailError(f"{out} exists and is not a directory")
-    if not any(out.iterdir()):
-        return
-    if not force:
-        raise MixgailError(f"{out} already exists (pass --force to overwrite or --resume to continue)")
-    if not any((out / marker).exists() for marker in RUN_MARKERS):
-        raise MixgailError(f"{out} is not a mixgail run directory; refusing to overwrite it with --force")
-    shutil.rmtree(out)
+def _prepare(options: TrainOptions, checkpoint: str) -> None:
+    """The output-directory rules (mixgail.outputs.prepare_run_dir), before anything is written."""
+    prepare_run_dir(options.out, options.resume, options.force, checkpoint=checkpoint,
+                    log=lambda line: typer.echo(line, err=True))
 
 
 def run_training(options: TrainOptions) -> None:
@@ -121,7 +101,7 @@ def run_training(options: TrainOptions) -> None:
 
         config = BCConfig(env=env_id, expert=str(options.expert), steps=options.steps, seed=options.seed)
         expert = load_demonstrations(options.expert, env=env_id)  # bad data fails before --force deletes
-        prepare_out_dir(options.out, options.resume, options.force)
+        _prepare(options, checkpoint="policy.pt")
         _, last = train_bc(config, options.out, expert=expert)
         typer.echo(
             f"bc: {options.steps} gradient steps, eval return {last['eval_return']:.4g}, "
@@ -160,7 +140,7 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
     train_adversarial = getattr(adversarial, "train_adversarial", None)
     if train_adversarial is None:
         raise MixgailError(f"--algo {options.algo} is not available yet (the adversarial trainer is not wired)")
-    prepare_out_dir(options.out, options.resume, options.force)
+    _prepare(options, checkpoint=getattr(adversarial, "CHECKPOINT_FILE", "checkpoint.pt"))
     last = train_adversarial(config, options.out, resume=options.resume) or {}
     if "eval_return" in last:
         typer.echo(

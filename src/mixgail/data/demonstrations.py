@@ -294,18 +294,18 @@ def check_fits_env(demos: Demonstrations, env: str | gym.Env | Any, where: str =
 def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: bool = False) -> Path:
     """Write ``demos`` as a Minari dataset directory at ``path``; returns the path.
 
-    An existing ``path`` is an error unless ``force``; then it is replaced only once the new
+    An existing ``path`` is an error unless ``force`` and it is a mixgail dataset (anything else
+    is never replaced, see :func:`mixgail.outputs.check_output`); then it is replaced only once the new
     dataset is completely written (write to a sibling temporary directory, then rename), so an
     interrupted save never leaves a half-written dataset or destroys the old one.
     """
     from minari.data_collector import EpisodeBuffer
     from minari.dataset.minari_storage import MinariStorage
 
+    from mixgail.outputs import check_output
+
     target = Path(path)
-    if target.exists() and not force:
-        raise MixgailError(f"{target} already exists (pass --force to overwrite)")
-    if target.parent.exists() and not target.parent.is_dir():
-        raise MixgailError(f"{target.parent} is not a directory")
+    check_output(target, "dataset", force=force, what="")  # force replaces only a mixgail dataset
     target.parent.mkdir(parents=True, exist_ok=True)  # like every other output path
     token = uuid.uuid4().hex[:8]
     # Absolute: Minari's size bookkeeping joins relative paths twice.

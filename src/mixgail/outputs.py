@@ -1,0 +1,193 @@
+"""Output paths: what a command may write, and what ``--force`` may replace.
+
+Every command that writes checks its output with :func:`check_output` *before* it spends time
+or deletes anything. The rule for ``--force`` is the same everywhere: it only replaces
+something mixgail made, recognised by its marker (:func:`made_by_mixgail`), and the command
+says what it replaces. A folder of unrelated files, a plain file where a directory goes, or a
+run where a dataset goes is refused, with or without ``--force``.
+
+Temporary files and folders are named by :func:`temp_sibling` (``.<name>.mixgail-tmp-<pid>-
+<token>``) so that leftovers of a killed write are recognisable: the next run of the same
+command removes its own with :func:`remove_leftovers` (under its output lock).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+from mixgail.errors import MixgailError
+
+RUN_MARKERS = ("config.json", "progress.csv", "state.pt", "checkpoint.pt")
+"""Files that mark a directory as a mixgail run (train, expert, a sweep's run)."""
+DATASET_FORMAT = "mixgail-demonstrations"
+"""``metadata.json["mixgail"]["format"]`` of a mixgail dataset (see mixgail.data.demonstrations)."""
+TEMP_MARK = ".mixgail-tmp-"
+"""Part of the name of every temporary file or folder mixgail writes next to an output."""
+
+KINDS = {
+    "run": "a mixgail run directory",
+    "dataset": "a mixgail dataset",
+    "animation": "an animation (.gif / .mp4)",
+    "directory": "a directory",
+}
+
+
+def _is_run(path: Path) -> bool:
+    return path.is_dir() and any((path / marker).exists() for marker in RUN_MARKERS)
+
+
+def _is_dataset(path: Path) -> bool:
+    try:
+        info = json.loads((path / "metadata.json").read_text()).get("mixgail")
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        return False
+    return isinstance(info, dict) and info.get("format") == DATASET_FORMAT
+
+
+def _is_animation(path: Path) -> bool:
+    # The formats' own magic numbers: GIF87a / GIF89a, and an ISO media 'ftyp' box (MP4).
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(12)
+    except OSError:
+        return False
+    return path.is_file() and (head[:6] in (b"GIF87a", b"GIF89a") or head[4:8] == b"ftyp")
+
+
+_MARKERS = {"run": _is_run, "dataset": _is_dataset, "animation": _is_animation}
+
+
+def made_by_mixgail(path: str | os.PathLike, kind: str) -> bool:
+    """True if ``path`` holds a ``kind`` output ("run", "dataset", "animation") by its marker."""
+    return _MARKERS[kind](Path(path))
+
+
+def _check_parents(path: Path) -> None:
+    """The nearest existing ancestor of ``path`` must be a directory."""
+    for parent in path.absolute().parents:
+        if parent.exists() or parent.is_symlink():
+            if not parent.is_dir():
+                raise MixgailError(f"{path}: {parent} is a file, not a directory")
+            return
+
+
+def check_output(path: str | os.PathLike, kind: str, force: bool = False, resume: bool = False,
+                 what: str = "--out") -> bool:
+    """Check that ``path`` can be written as a ``kind`` output; nothing is touched.
+
+    Args:
+        path: the output (a directory for "run", "dataset" and "directory"; a file for
+            "animation").
+        kind: "run", "dataset", "animation", or "directory" (a reusable output directory such
+            as an experiment's: it may exist, it only has to be a directory).
+        force: the command's ``--force``: an existing output of the same kind may be replaced.
+        resume: the command's ``--resume``: an existing run is continued, not replaced.
+        what: the option's name in messages ("" for none).
+
+    Returns:
+        True when an existing output will be replaced (the caller says so), else False.
+
+    Raises:
+        MixgailError: the path is under a file, is of the wrong type, exists without
+            ``--force``, or is something ``--force`` may not replace.
+    """
+    path = Path(path)
+    if kind not in KINDS:
+        raise ValueError(f"unknown output kind {kind!r}")
+    what = f"{what} " if what else ""
+    _check_parents(path)
+    wants_dir = kind != "animation"
+    if not (path.exists() or path.is_symlink()):
+        return False
+    if wants_dir and not path.is_dir():
+        raise MixgailError(f"{what}{path} exists and is not a directory")
+    if not wants_dir and path.is_dir():
+        raise MixgailError(f"{what}{path} is a directory, not a file")
+    if kind == "directory" or (wants_dir and not any(path.iterdir())):
+        return False
+    if resume:
+        return False
+    if not force:
+        hint = " or --resume to continue" if kind == "run" else ""
+        raise MixgailError(f"{what}{path} already exists (pass --force to overwrite{hint})")
+    if not made_by_mixgail(path, kind):
+        raise MixgailError(f"{what}{path} is not {KINDS[kind]}; refusing to replace it with --force")
+    return True
+
+
+def replace_message(path: str | os.PathLike, kind: str) -> str:
+    """The line a command prints before it replaces an existing output (``--force``)."""
+    return f"replacing {KINDS[kind]} at {path} (--force)"
+
+
+def remove_output(path: str | os.PathLike) -> None:
+    """Delete an output that :func:`check_output` allowed to be replaced."""
+    path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def temp_sibling(path: str | os.PathLike) -> Path:
+    """A fresh temporary name next to ``path`` (same file system: the final rename is atomic).
+
+    The name keeps ``path``'s suffix (writers pick formats by it) and carries
+    :data:`TEMP_MARK` and this process's id, so leftovers of a killed write can be found.
+    """
+    path = Path(path)
+    return path.parent / f".{path.name}{TEMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}{path.suffix}"
+
+
+def is_temp(name: str) -> bool:
+    """True for a name made by :func:`temp_sibling`."""
+    return name.startswith(".") and TEMP_MARK in name
+
+
+def remove_leftovers(directory: str | os.PathLike, name: str | None = None, recursive: bool = False) -> list[Path]:
+    """Remove temporary files and folders left in ``directory`` by a killed write.
+
+    Only call this while holding the output's lock (:mod:`mixgail.locking`): then no live
+    writer owns them. ``name`` limits it to the temporaries of that one output; ``recursive``
+    also looks in subdirectories (a run's ``checkpoints/``). Returns what was removed.
+    """
+    directory = Path(directory)
+    prefix = f".{name}{TEMP_MARK}" if name is not None else None
+    removed: list[Path] = []
+    if not directory.is_dir():
+        return removed
+    pattern = "**/.*" if recursive else ".*"
+    for entry in sorted(directory.glob(pattern)):
+        if not is_temp(entry.name) or (prefix is not None and not entry.name.startswith(prefix)):
+            continue
+        remove_output(entry)
+        removed.append(entry)
+    return removed
+
+
+def prepare_run_dir(out: str | os.PathLike, resume: bool, force: bool, checkpoint: str,
+                    log=print) -> None:
+    """The run-directory rules of ``train`` and ``expert``, applied before anything is written.
+
+    A missing or empty directory is fine. An existing run needs ``--resume`` (continue it from
+    ``checkpoint``) or ``--force`` (replace it: only a mixgail run is ever deleted, and ``log``
+    says so first).
+    """
+    out = Path(out)
+    if resume:
+        _check_parents(out)
+        if not out.is_dir():
+            raise MixgailError(f"nothing to resume: {out} does not exist")
+        if not (out / checkpoint).is_file():
+            raise MixgailError(
+                f"cannot resume {out}: it has no {checkpoint} (the run stopped before its first "
+                "checkpoint); start it again with --force"
+            )
+        return
+    if check_output(out, "run", force=force):
+        log(replace_message(out, "run"))
+        remove_output(out)
