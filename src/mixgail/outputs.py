@@ -13,6 +13,7 @@ command removes its own with :func:`remove_leftovers` (under its output lock).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -117,6 +118,18 @@ def check_output(path: str | os.PathLike, kind: str, force: bool = False, resume
     if not made_by_mixgail(path, kind):
         raise MixgailError(f"{what}{path} is not {KINDS[kind]}; refusing to replace it with --force")
     return True
+
+
+def ensure_free_space(directory: str | os.PathLike, nbytes: int) -> None:
+    """Raise ``OSError(ENOSPC)`` when ``directory``'s file system has less than ``nbytes`` free.
+
+    For writers that cannot fail cleanly half-way: HDF5 crashes the interpreter (or leaves
+    half a file) when the disk fills during a write, so datasets check their size first.
+    """
+    free = shutil.disk_usage(directory).free
+    if free < nbytes:
+        raise OSError(errno.ENOSPC, f"No space left on device (about {nbytes / 1e6:.2f} MB needed, "
+                      f"{free / 1e6:.2f} MB free)", str(directory))
 
 
 def replace_message(path: str | os.PathLike, kind: str) -> str:

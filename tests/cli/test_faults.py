@@ -134,3 +134,125 @@ def test_render_force_refuses_what_is_not_an_animation(what, tmp_path, capsys) -
     code, _, err = run(capsys, *render_args(target, "--force"))
     assert_one_line_error(code, err, str(target))
     assert snapshot(target) == before
+
+
+# -- 8: --out that is a file, or a path under a file --------------------------------------------
+def command_args(name: str, out: Path, data: Path) -> list[str]:
+    """A writing command with --out ``out`` (``data``: a dataset, for train)."""
+    return {
+        "experiment": ["experiment", "table3", "--seeds", "1", "--steps", "64", "--out", str(out)],
+        "demo": ["demo", "--quick", "--out", str(out)],
+        "render": render_args(out),
+        "collect": collect_args(out),
+        "train": ["train", "--algo", "bc", "--env", RCCAR, "--expert", str(data), "--steps", "5", "--out", str(out)],
+        "expert": ["expert", "--env", RCCAR, "--steps", "64", "--out", str(out)],
+    }[name]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    """A 50-pair RCCar expert dataset (read only by the tests)."""
+    path = tmp_path_factory.mktemp("data") / "expert"
+    assert main(collect_args(path)) == 0
+    return path
+
+
+@pytest.mark.parametrize("name", ["experiment", "demo", "render", "collect", "train", "expert"])
+@pytest.mark.parametrize("where", ["file", "under-file"])
+def test_out_that_is_a_file_or_under_one(name, where, tmp_path, capsys, dataset) -> None:
+    blocker = tmp_path / "blocker"
+    blocker.write_text("keep me")
+    out = blocker if where == "file" else blocker / "sub" / ("x.gif" if name == "render" else "x")
+    if where == "file" and name == "render":
+        pytest.skip("a file at render's --out is an existing output (see the render tests)")
+    code, _, err = run(capsys, *command_args(name, out, dataset))
+    assert_one_line_error(code, err, str(blocker))
+    assert blocker.read_text() == "keep me" and sorted(p.name for p in tmp_path.iterdir()) == ["blocker"]
+
+
+# -- 7 + 5: read-only file system and full disk (a private tmpfs mount) -------------------------
+def _can_mount() -> bool:
+    import shutil
+    import subprocess
+
+    if shutil.which("unshare") is None:
+        return False
+    probe = subprocess.run(["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=64k none /mnt"],
+                           capture_output=True)  # fmt: skip
+    return probe.returncode == 0
+
+
+needs_mount = pytest.mark.skipif(
+    not _can_mount(), reason="needs `unshare -rm` and tmpfs mounts (user namespaces) to make a small or read-only disk"
+)
+
+_DRIVER = """
+import contextlib, io, json, subprocess, sys
+from mixgail.cli import main
+cases = json.loads(sys.argv[1])
+if sys.argv[2] == "ro":
+    subprocess.run(["mount", "-o", "remount,ro", sys.argv[3]], check=True)
+results = {}
+for name, args in cases.items():
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(args)
+        except BaseException as exc:
+            import traceback; traceback.print_exc(); code = "raised " + type(exc).__name__
+    results[name] = [code, err.getvalue()]
+import pathlib
+left = [str(p) for p in pathlib.Path(sys.argv[3]).rglob(".*")]
+print(json.dumps({"cases": results, "hidden": left}))
+"""
+
+
+def run_on_tmpfs(tmp_path: Path, mode: str, size: str, cases: dict[str, list[str]], mount: Path) -> dict:
+    """Run CLI ``cases`` in one interpreter with ``mount`` a private tmpfs of ``size``
+    (``mode`` "ro": remounted read-only first). Returns {"cases": {case: [exit code, stderr]},
+    "hidden": [hidden files and folders left on the mount]}."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    mount.mkdir(exist_ok=True)
+    script = (f"mount -t tmpfs -o size={size} none {mount} && "
+              f"exec {sys.executable} -c \"$0\" \"$1\" {mode} {mount}")  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run(["unshare", "-rm", "sh", "-c", script, _DRIVER, json.dumps(cases)],
+                          capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def writing_commands(out: Path, data: Path) -> dict[str, list[str]]:
+    return {
+        "collect": collect_args(out / "data"),
+        "train": ["train", "--algo", "gail", "--env", RCCAR, "--expert", str(data), "--steps", "64",
+                  "--num-envs", "1", "--rollout-steps", "64", "--out", str(out / "run")],
+        "expert": ["expert", "--env", RCCAR, "--steps", "64", "--num-envs", "1", "--rollout-steps", "64",
+                   "--out", str(out / "ppo")],
+        "experiment": ["experiment", "table3", "--seeds", "1", "--steps", "64", "--out", str(out / "exp")],
+        "render": render_args(out / "drive.gif"),
+    }
+
+
+@needs_mount
+def test_read_only_file_system(tmp_path, dataset) -> None:
+    mount = tmp_path / "ro"
+    results = run_on_tmpfs(tmp_path, "ro", "1m", writing_commands(mount, dataset), mount)
+    for name, (code, err) in results["cases"].items():
+        assert_one_line_error(code, err, "Read-only file system", "read-only")
+
+
+@needs_mount
+@pytest.mark.parametrize("size", ["12k", "40k"])
+def test_full_disk(tmp_path, dataset, size) -> None:
+    mount = tmp_path / "small"
+    cases = {name: args for name, args in writing_commands(mount, dataset).items() if name in ("collect", "train")}
+    cases["collect"] = collect_args(mount / "data", pairs=500)
+    results = run_on_tmpfs(tmp_path, "rw", size, cases, mount)  # a segfault fails here
+    for name, (code, err) in results["cases"].items():
+        assert_one_line_error(code, err, "No space left on device")
+    assert results["hidden"] == []  # no partial temp folder or file

@@ -1,13 +1,17 @@
 """Command-line entry point ``mixgail``.
 
 User mistakes (:class:`~mixgail.errors.MixgailError`, missing files, usage errors such as a
-non-numeric value or an unknown option) are printed as one line on stderr with exit status 1;
-``--help`` still shows Typer's full usage. Anything else is a bug and keeps its traceback.
+non-numeric value or an unknown option) and environment faults (an ``OSError`` with an errno:
+a full disk, a read-only file system, a path under a file, no permission) are printed as one
+line on stderr with exit status 1; ``--help`` still shows Typer's full usage. Anything else is
+a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
+import errno
 import importlib
+import os
 import sys
 
 from mixgail.cli.app import app
@@ -41,6 +45,24 @@ def _usage_line(exc: Exception) -> str:
     return f"{message} (see '{where} --help')"
 
 
+_OS_HINTS = {
+    errno.ENOSPC: "free some space and run the command again (finished checkpoints are kept)",
+    errno.EDQUOT: "free some space and run the command again (finished checkpoints are kept)",
+    errno.EROFS: "the file system is read-only; choose a writable --out",
+    errno.EACCES: "no permission; choose another --out or fix the permissions",
+    errno.EPERM: "no permission; choose another --out or fix the permissions",
+}
+
+
+def _os_error_line(exc: OSError) -> str:
+    """An environment fault (full disk, read-only file system, a path under a file, no
+    permission) as one line: what failed, on which path, and what to do."""
+    paths = " -> ".join(str(p) for p in (exc.filename, exc.filename2) if p is not None)
+    line = f"{exc.strerror or os.strerror(exc.errno)}" + (f": {paths}" if paths else "")
+    hint = _OS_HINTS.get(exc.errno)
+    return f"{line}; {hint}" if hint else line
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (also used as the console script)."""
     from mixgail.errors import MixgailError
@@ -62,8 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     except MixgailError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
-        print(f"error: {exc.strerror or exc}: {exc.filename}", file=sys.stderr)
+    except OSError as exc:
+        if exc.errno is None:  # not the environment's answer to a system call: a bug
+            raise
+        print(f"error: {_os_error_line(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -18,7 +18,9 @@ def demo(
     """The main job on RCCar-v0: scripted expert -> expert and negative datasets -> GAIL vs
     MixGAIL with BC pretraining over several seeds -> Table III, learning curves, drive GIFs."""
     from mixgail.experiments.demo import run_demo
+    from mixgail.outputs import check_output
 
+    check_output(out, "directory")  # reused, but never a file or a path under one
     run_demo(out, quick=quick, workers=workers or None)
 
 
@@ -40,6 +42,7 @@ def experiment(
     from mixgail.experiments.runner import run_experiment
     from mixgail.experiments.sweep import BACKENDS
     from mixgail.errors import MixgailError
+    from mixgail.outputs import check_output
 
     if seeds <= 0:
         raise MixgailError(f"--seeds must be > 0, got {seeds}")
@@ -47,6 +50,7 @@ def experiment(
         raise MixgailError(f"--steps must be > 0, got {steps}")
     if backend not in BACKENDS:
         raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    check_output(out, "directory")  # reused, but never a file or a path under one
     chosen = make_preset(preset, resolve_env_id(env), steps or None)
     result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None, workers=workers or None)
     typer.echo(render_markdown(result))

@@ -302,11 +302,12 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
     from minari.data_collector import EpisodeBuffer
     from minari.dataset.minari_storage import MinariStorage
 
-    from mixgail.outputs import check_output
+    from mixgail.outputs import check_output, ensure_free_space
 
     target = Path(path)
     check_output(target, "dataset", force=force, what="")  # force replaces only a mixgail dataset
     target.parent.mkdir(parents=True, exist_ok=True)  # like every other output path
+    ensure_free_space(target.parent, _size_bound(demos))
     token = uuid.uuid4().hex[:8]
     # Absolute: Minari's size bookkeeping joins relative paths twice.
     tmp = target.parent.absolute() / f".{target.name}.tmp-{token}"
@@ -342,6 +343,14 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return target
+
+
+def _size_bound(demos: Demonstrations) -> int:
+    """Bytes a saved dataset takes at most: its arrays twice over plus HDF5's overhead
+    (about 24 KB per file and 15 KB per episode, measured), with a margin."""
+    arrays = sum(a.nbytes for a in (demos.obs, demos.actions, demos.rewards, demos.terminated,
+                                    demos.truncated)) + demos.num_episodes * demos.obs[0].nbytes
+    return 2 * arrays + 64 * 1024 + 24 * 1024 * demos.num_episodes
 
 
 def _box(shape: tuple[int, ...]) -> gym.spaces.Box:

@@ -11,6 +11,7 @@ blue trail.
 
 from __future__ import annotations
 
+import os
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from PIL import Image, ImageDraw
 
 from mixgail.envs.track import Track
 from mixgail.errors import MixgailError
+from mixgail.outputs import temp_sibling
 
 __all__ = [
     "CAR_COLOUR",
@@ -192,6 +194,17 @@ def write_animation(frames: Sequence[np.ndarray], path: str | Path, fps: float =
         raise MixgailError("no frames to write")
     _check_format(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_sibling(path)  # written whole, then renamed: a full disk never leaves half a file
+    try:
+        _write_frames(frames, tmp, fps)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _write_frames(frames: Sequence[np.ndarray], path: Path, fps: float) -> None:
     if path.suffix.lower() == ".gif":
         images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
         # One palette for all frames (stable colours, small file), taken from the first,
@@ -209,7 +222,6 @@ def write_animation(frames: Sequence[np.ndarray], path: str | Path, fps: float =
         with iio.get_writer(path, fps=fps, macro_block_size=1) as writer:
             for f in frames:
                 writer.append_data(np.asarray(f, dtype=np.uint8))
-    return path
 
 
 def _check_format(path: Path) -> None:
