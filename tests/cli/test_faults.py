@@ -256,3 +256,27 @@ def test_full_disk(tmp_path, dataset, size) -> None:
     for name, (code, err) in results["cases"].items():
         assert_one_line_error(code, err, "No space left on device")
     assert results["hidden"] == []  # no partial temp folder or file
+
+
+# -- 10: hand-edited metadata of the wrong type -------------------------------------------------
+@pytest.mark.parametrize(
+    "key, value",
+    [("obs_shape", 20), ("action_shape", "1"), ("num_pairs", "50"), ("obs_shape", [20.5]),
+     ("env_id", 3), ("env_kwargs", [1])],
+)
+def test_metadata_value_of_wrong_type(key, value, tmp_path, capsys, dataset) -> None:
+    import json
+    import shutil
+
+    edited = tmp_path / "edited"
+    shutil.copytree(dataset, edited)
+    meta = json.loads((edited / "metadata.json").read_text())
+    meta["mixgail"][key] = value
+    (edited / "metadata.json").write_text(json.dumps(meta))
+    code, _, err = run(capsys, "datasets", "info", str(edited))
+    assert_one_line_error(code, err, str(edited), key)
+    out = tmp_path / "run"
+    code, _, err = run(capsys, "train", "--algo", "bc", "--env", RCCAR, "--expert", str(edited), "--steps", "5",
+                       "--out", str(out))  # fmt: skip
+    assert_one_line_error(code, err, key)
+    assert not out.exists()

@@ -476,6 +476,21 @@ def load_demonstrations(
     return demos
 
 
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+_METADATA_TYPES = {
+    "env_id": (lambda v: isinstance(v, str), "a string"),
+    "label": (lambda v: isinstance(v, str), "a string"),
+    "num_pairs": (_is_count, "an integer"),
+    "obs_shape": (lambda v: isinstance(v, list) and all(map(_is_count, v)), "a list of integers"),
+    "action_shape": (lambda v: isinstance(v, list) and all(map(_is_count, v)), "a list of integers"),
+    "env_kwargs": (lambda v: v is None or isinstance(v, dict), "an object"),
+}
+"""What each value under ``metadata.json["mixgail"]`` must be (check, description)."""
+
+
 def _read_metadata(root: Path) -> dict[str, Any]:
     try:
         meta = json.loads((root / _METADATA_FILE).read_text())
@@ -494,6 +509,11 @@ def _read_metadata(root: Path) -> dict[str, Any]:
     missing = [key for key in required if key not in info]
     if missing or not isinstance(meta.get("total_episodes"), int):
         raise MixgailError(f"{root}: {_METADATA_FILE} lacks {', '.join(missing) or 'total_episodes'}")
+    # A hand-edited value of the wrong type must not reach tuple()/int() as a traceback.
+    for key, (ok, kind) in _METADATA_TYPES.items():
+        if key in info and not ok(info[key]):
+            raise MixgailError(f"{root}: {_METADATA_FILE} has mixgail.{key} = {json.dumps(info[key])[:60]}, "
+                               f"expected {kind}")
     return meta
 
 
