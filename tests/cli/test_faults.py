@@ -280,3 +280,28 @@ def test_metadata_value_of_wrong_type(key, value, tmp_path, capsys, dataset) -> 
                        "--out", str(out))  # fmt: skip
     assert_one_line_error(code, err, key)
     assert not out.exists()
+
+
+# -- 6: torcs install --force validates --source before touching the cache ----------------------
+@pytest.mark.parametrize("source", ["missing", "empty-folder", "not-a-tarball"])
+def test_torcs_install_force_keeps_cache_on_bad_source(source, tmp_path, capsys, monkeypatch) -> None:
+    binary = tmp_path / "torcs" / "torcs-bin"
+    binary.parent.mkdir()
+    binary.write_text("#!/bin/sh\n")
+    binary.chmod(0o755)
+    (tmp_path / "data" / "tracks").mkdir(parents=True)
+    cache = tmp_path / "cache"
+    (cache / "include").mkdir(parents=True)
+    (cache / "include" / "robot.h").write_text("// cached header")
+    monkeypatch.setenv("MIXGAIL_TORCS_BIN", str(binary))
+    monkeypatch.setenv("MIXGAIL_TORCS_DATA", str(tmp_path / "data"))
+    monkeypatch.setenv("MIXGAIL_TORCS_CACHE", str(cache))
+    bad = tmp_path / "src"
+    if source == "empty-folder":
+        bad.mkdir()
+    elif source == "not-a-tarball":
+        bad = tmp_path / "torcs.tar.gz"
+        bad.write_text("not a tarball")
+    code, _, err = run(capsys, "torcs", "install", "--force", "--source", str(bad))
+    assert_one_line_error(code, err)
+    assert (cache / "include" / "robot.h").read_text() == "// cached header"

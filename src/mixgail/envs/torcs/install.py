@@ -188,7 +188,8 @@ def _extract_headers(tarball: Path, dest: Path) -> None:
             pats = [f"*/{g}" for g in _HEADER_GLOBS + (_MATH_GLOB,)]
             r = _run(["tar", "-xf", str(tarball), "-C", tmp, "--wildcards", *pats])
             if r.returncode != 0:
-                raise MixgailError(f"could not unpack {tarball.name}: {r.stderr.strip()[:300]}")
+                raise MixgailError(f"could not unpack {tarball.name}: "
+                                  + "; ".join(line for line in r.stderr.strip().splitlines() if line)[:300])
         else:  # pragma: no cover - Debian always has tar
             import tarfile
 
@@ -220,11 +221,15 @@ def _copy_headers(tree: Path, dest: Path) -> None:
             raise MixgailError(f"the torcs source at {tree} lacks {required}")
 
 
-def fetch_headers(source: Path | None = None, log=print) -> Path:
+def fetch_headers(source: Path | None = None, log=print, refresh: bool = False) -> Path:
     """Cache the TORCS headers (from ``source``: an unpacked tree or an orig tarball; else
-    ``apt-get source --download-only torcs``). Returns the include folder."""
+    ``apt-get source --download-only torcs``). Returns the include folder.
+
+    Cached headers are kept unless ``source`` is given or ``refresh``; either way they are
+    replaced only once the new ones are complete (a bad ``source`` leaves them as they were).
+    """
     inc = include_dir()
-    if (inc / "robot.h").is_file() and source is None:
+    if (inc / "robot.h").is_file() and source is None and not refresh:
         return inc
     tmp_inc = inc.with_name("include.tmp")
     shutil.rmtree(tmp_inc, ignore_errors=True)
@@ -282,9 +287,8 @@ def install(source: Path | None = None, force: bool = False, log=print) -> Torcs
     binary, data = find_system_torcs()
     if binary is None or data is None:
         raise MixgailError(missing_runtime_message())
-    if force:
-        shutil.rmtree(include_dir(), ignore_errors=True)
-    fetch_headers(source, log=log)
+    # --force fetches again, but never deletes the cache before the new headers are in hand.
+    fetch_headers(source, log=log, refresh=force)
     robot = robot_path()
     if force or not robot.is_file():
         build_robot(binary.parent, log=log)
