@@ -39,7 +39,7 @@ def test_unsafe_objects_are_refused(tmp_path):
 
     path = tmp_path / "unsafe.pt"
     torch.save({"mixgail_checkpoint": 1, "obj": Fraction(1, 3)}, path)
-    with pytest.raises(MixgailError, match="cannot read checkpoint"):
+    with pytest.raises(MixgailError, match="refused checkpoint .*fractions.Fraction"):  # why, not "corrupt"
         load_checkpoint(path)
 
 

@@ -10,6 +10,8 @@ how a file of the wrong kind is told apart from a corrupt one.
 from __future__ import annotations
 
 import os
+import pickle
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -67,6 +69,11 @@ def save_checkpoint(path: str | os.PathLike, state: dict[str, Any]) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return (text.splitlines()[0] if text else type(exc).__name__)[:120]
+
+
 def load_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[str, Any]:
     """Load a checkpoint written by :func:`save_checkpoint`.
 
@@ -76,7 +83,8 @@ def load_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[st
 
     Raises:
         MixgailError: the file is missing, not a torch file, truncated, contains objects that
-            are not weights-only loadable, is not a mixgail checkpoint, or has the wrong kind.
+            are not weights-only loadable (reported as refused, naming the object, never as
+            corrupt), is not a mixgail checkpoint, or has the wrong kind.
             The message names the file.
     """
     path = Path(path)
@@ -84,11 +92,18 @@ def load_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[st
         raise MixgailError(f"checkpoint not found: {path}")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        found = re.search(r"(?i)unsupported (?:global: )?GLOBAL ([\w.]+)", str(exc))
+        if found or "Weights only load failed" in str(exc):
+            # A well-formed pickle that asks for code to run: say so, never "corrupt".
+            what = f" (it asks for {found.group(1)})" if found else ""
+            raise MixgailError(
+                f"refused checkpoint {path}: it holds objects other than tensors and plain values"
+                f"{what}, which could run code when loaded; only load files from a trusted source"
+            ) from None
+        raise MixgailError(f"cannot read checkpoint {path}: corrupt or truncated file ({_first_line(exc)})") from None
     except Exception as exc:  # torch raises RuntimeError / UnpicklingError / EOFError / ...
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise MixgailError(
-            f"cannot read checkpoint {path}: corrupt or truncated file ({reason[:120]})"
-        ) from None
+        raise MixgailError(f"cannot read checkpoint {path}: corrupt or truncated file ({_first_line(exc)})") from None
     if not isinstance(state, dict) or FORMAT_KEY not in state:
         raise MixgailError(f"{path} is not a mixgail checkpoint")
     if kind is not None and state.get("kind") != kind:

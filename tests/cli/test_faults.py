@@ -305,3 +305,21 @@ def test_torcs_install_force_keeps_cache_on_bad_source(source, tmp_path, capsys,
     code, _, err = run(capsys, "torcs", "install", "--force", "--source", str(bad))
     assert_one_line_error(code, err)
     assert (cache / "include" / "robot.h").read_text() == "// cached header"
+
+
+# -- a refused malicious checkpoint says why ----------------------------------------------------
+class _Payload:
+    def __reduce__(self):
+        import os
+
+        return (os.system, ("echo this must never run",))
+
+
+def test_malicious_checkpoint_is_refused_not_corrupt(tmp_path, capsys) -> None:
+    import torch
+
+    path = tmp_path / "evil.pt"
+    torch.save({"mixgail_checkpoint": 1, "kind": "policy", "x": _Payload()}, path)
+    code, out, err = run(capsys, "render", "--policy", str(path), "--env", RCCAR, "--out", str(tmp_path / "d.gif"))
+    assert_one_line_error(code, err, "refused", str(path), "system", "trusted source")
+    assert "corrupt" not in err and "must never run" not in out
