@@ -323,3 +323,18 @@ def test_malicious_checkpoint_is_refused_not_corrupt(tmp_path, capsys) -> None:
     code, out, err = run(capsys, "render", "--policy", str(path), "--env", RCCAR, "--out", str(tmp_path / "d.gif"))
     assert_one_line_error(code, err, "refused", str(path), "system", "trusted source")
     assert "corrupt" not in err and "must never run" not in out
+
+
+# -- a run killed before its first checkpoint: resume says to start again with --force ----------
+@pytest.mark.parametrize("command", ["train", "expert"])
+def test_resume_before_first_checkpoint_says_force(command, tmp_path, capsys, dataset) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.json").write_text("{}")
+    (out / "progress.csv").write_text("env_steps\n")
+    args = command_args(command, out, dataset)
+    if command == "train":
+        args = ["train", "--algo", "gail", "--env", RCCAR, "--expert", str(dataset), "--steps", "64", "--out", str(out)]
+    code, _, err = run(capsys, *args, "--resume")
+    assert_one_line_error(code, err, "first checkpoint", "--force")
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "progress.csv"]
