@@ -94,12 +94,11 @@ def load_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[st
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         found = re.search(r"(?i)unsupported (?:global: )?GLOBAL ([\w.]+)", str(exc))
-        if found or "Weights only load failed" in str(exc):
-            # A well-formed pickle that asks for code to run: say so, never "corrupt".
-            what = f" (it asks for {found.group(1)})" if found else ""
+        if found:  # a well-formed pickle that asks for code to run: say so, never "corrupt"
             raise MixgailError(
-                f"refused checkpoint {path}: it holds objects other than tensors and plain values"
-                f"{what}, which could run code when loaded; only load files from a trusted source"
+                f"refused checkpoint {path}: it holds objects other than tensors and plain values "
+                f"(it asks for {found.group(1)}), which could run code when loaded; only load files "
+                "from a trusted source"
             ) from None
         raise MixgailError(f"cannot read checkpoint {path}: corrupt or truncated file ({_first_line(exc)})") from None
     except Exception as exc:  # torch raises RuntimeError / UnpicklingError / EOFError / ...
