@@ -17,10 +17,15 @@ import errno
 import json
 import os
 import shutil
+import sys
 import uuid
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 from mixgail.errors import MixgailError
+
+if TYPE_CHECKING:
+    from mixgail.locking import OutputLock
 
 RUN_MARKERS = ("config.json", "progress.csv", "state.pt", "checkpoint.pt")
 """Files that mark a directory as a mixgail run (train, expert, a sweep's run)."""
@@ -67,7 +72,7 @@ def made_by_mixgail(path: str | os.PathLike, kind: str) -> bool:
     return _MARKERS[kind](Path(path))
 
 
-def _check_parents(path: Path) -> None:
+def check_parents(path: Path) -> None:
     """The nearest existing ancestor of ``path`` must be a directory."""
     for parent in path.absolute().parents:
         if parent.exists() or parent.is_symlink():
@@ -100,7 +105,7 @@ def check_output(path: str | os.PathLike, kind: str, force: bool = False, resume
     if kind not in KINDS:
         raise ValueError(f"unknown output kind {kind!r}")
     what = f"{what} " if what else ""
-    _check_parents(path)
+    check_parents(path)
     wants_dir = kind != "animation"
     if not (path.exists() or path.is_symlink()):
         return False
@@ -192,7 +197,7 @@ def prepare_run_dir(out: str | os.PathLike, resume: bool, force: bool, checkpoin
     """
     out = Path(out)
     if resume:
-        _check_parents(out)
+        check_parents(out)
         if not out.is_dir():
             raise MixgailError(f"nothing to resume: {out} does not exist")
         if not (out / checkpoint).is_file():
@@ -204,3 +209,34 @@ def prepare_run_dir(out: str | os.PathLike, resume: bool, force: bool, checkpoin
     if check_output(out, "run", force=force):
         log(replace_message(out, "run"))
         remove_output(out)
+
+
+def _to_stderr(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def claim_output(path: str | os.PathLike, kind: str, *, force: bool = False, resume: bool = False,
+                 checkpoint: str = "", log: Callable[[str], None] = _to_stderr) -> OutputLock:
+    """What every writing command does first: lock ``path`` for this process, then apply the
+    rules of :func:`check_output` (a run directory: :func:`prepare_run_dir`, which also deletes
+    the run ``--force`` replaces). Returns the held lock; use it as ``with claim_output(...):``
+    around the whole write.
+
+    Raises:
+        MixgailError: another live mixgail process writes ``path`` (``--force`` never overrides
+            that), or the rules refuse the output.
+    """
+    from mixgail.locking import OutputLock
+
+    path = Path(path)
+    check_parents(path)  # before the lock's own file is made next to path
+    lock = OutputLock(path, log=log).acquire()
+    try:
+        if kind == "run":
+            prepare_run_dir(path, resume, force, checkpoint=checkpoint, log=log)
+        elif check_output(path, kind, force=force):
+            log(replace_message(path, kind))
+    except BaseException:
+        lock.release()
+        raise
+    return lock

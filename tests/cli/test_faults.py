@@ -338,3 +338,48 @@ def test_resume_before_first_checkpoint_says_force(command, tmp_path, capsys, da
     code, _, err = run(capsys, *args, "--resume")
     assert_one_line_error(code, err, "first checkpoint", "--force")
     assert sorted(p.name for p in out.iterdir()) == ["config.json", "progress.csv"]
+
+
+# -- 3: two writers on the same --out -----------------------------------------------------------
+def _hold(target: Path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_locking_tests", Path(__file__).parents[1] / "test_locking.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.hold_lock(target)
+
+
+@pytest.mark.parametrize("name", ["train", "expert", "collect", "render", "experiment"])
+def test_second_writer_is_refused_even_with_force(name, tmp_path, capsys, dataset) -> None:
+    out = tmp_path / ("x.gif" if name == "render" else "x")
+    if name != "render":
+        out.mkdir()
+        (out / "config.json").write_text('{"first": true}')  # the first writer's files
+    else:
+        out.write_bytes(b"GIF89a first")
+    before = snapshot(out)
+    holder = _hold(out)
+    try:
+        args = command_args(name, out, dataset) + (["--force"] if name != "experiment" else [])
+        code, _, err = run(capsys, *args)
+        assert_one_line_error(code, err, "in use by another mixgail process", f"pid {holder.pid}")
+        assert snapshot(out) == before
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_lock_of_a_killed_writer_is_taken_over(tmp_path, capsys, dataset) -> None:
+    import os
+    import signal
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.json").write_text("{}")
+    holder = _hold(out)
+    os.kill(holder.pid, signal.SIGKILL)  # kill -9: the lock file stays behind
+    holder.wait()
+    code, _, err = run(capsys, *command_args("train", out, dataset), "--force")
+    assert code == 0, err
+    assert "stale lock" in err and f"pid {holder.pid}" in err and (out / "policy.pt").is_file()

@@ -47,17 +47,15 @@ def collect(
     from mixgail.data.collect import collect as collect_pairs
     from mixgail.data.demonstrations import save_demonstrations
 
-    from mixgail.outputs import check_output, replace_message
+    from mixgail.outputs import claim_output
 
-    replacing = check_output(out, "dataset", force=force)  # fail before spending time on collection
-    demos = collect_pairs(
-        env, policy, pairs, label, seed, noise=noise, speed_scale=speed_scale,
-        deterministic=deterministic, crashed_only=crashed_only, num_envs=num_envs,
-        max_env_steps=max_env_steps,
-    )  # fmt: skip
-    if replacing:
-        typer.echo(replace_message(out, "dataset"), err=True)
-    save_demonstrations(demos, out, force=force)
+    with claim_output(out, "dataset", force=force):  # fail before spending time on collection
+        demos = collect_pairs(
+            env, policy, pairs, label, seed, noise=noise, speed_scale=speed_scale,
+            deterministic=deterministic, crashed_only=crashed_only, num_envs=num_envs,
+            max_env_steps=max_env_steps,
+        )  # fmt: skip
+        save_demonstrations(demos, out, force=force)
     typer.echo(
         f"wrote {out}: {demos.num_pairs} {demos.label} pairs, {demos.num_episodes} episodes, "
         f"mean return {demos.mean_return:.4g}, crash rate {demos.crash_rate:.0%}"

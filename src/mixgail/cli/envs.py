@@ -22,22 +22,21 @@ def render(
 ) -> None:
     """Drive one episode with the scripted driver or a trained policy and write a top-view animation."""
     from mixgail.envs.render import record_drive
-    from mixgail.outputs import check_output, replace_message
+    from mixgail.outputs import check_output, claim_output
 
-    replacing = check_output(out, "animation", force=force)  # before the drive
+    check_output(out, "animation", force=force)  # before anything else
     if policy != "scripted" and not Path(policy).is_file():
         raise FileNotFoundError(2, "No such file or directory", policy)
-    if replacing:
-        typer.echo(replace_message(out, "animation"), err=True)
-    rec = record_drive(
-        env or (None if policy != "scripted" else "mixgail/RCCar-v0"),
-        policy,
-        out,
-        seed=seed,
-        max_steps=max_steps or None,
-        track=track or None,
-        every=every,
-    )
+    with claim_output(out, "animation", force=force):
+        rec = record_drive(
+            env or (None if policy != "scripted" else "mixgail/RCCar-v0"),
+            policy,
+            out,
+            seed=seed,
+            max_steps=max_steps or None,
+            track=track or None,
+            every=every,
+        )
     info = ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
                      for k, v in rec.final_info.items())
     ending = "terminated" if rec.terminated else ("truncated" if rec.truncated else "stopped")

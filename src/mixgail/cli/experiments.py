@@ -18,10 +18,10 @@ def demo(
     """The main job on RCCar-v0: scripted expert -> expert and negative datasets -> GAIL vs
     MixGAIL with BC pretraining over several seeds -> Table III, learning curves, drive GIFs."""
     from mixgail.experiments.demo import run_demo
-    from mixgail.outputs import check_output
+    from mixgail.outputs import claim_output
 
-    check_output(out, "directory")  # reused, but never a file or a path under one
-    run_demo(out, quick=quick, workers=workers or None)
+    with claim_output(out, "directory"):  # reused, but never a file or a path under one
+        run_demo(out, quick=quick, workers=workers or None)
 
 
 @app.command()
@@ -42,7 +42,7 @@ def experiment(
     from mixgail.experiments.runner import run_experiment
     from mixgail.experiments.sweep import BACKENDS
     from mixgail.errors import MixgailError
-    from mixgail.outputs import check_output
+    from mixgail.outputs import check_output, claim_output
 
     if seeds <= 0:
         raise MixgailError(f"--seeds must be > 0, got {seeds}")
@@ -52,7 +52,9 @@ def experiment(
         raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     check_output(out, "directory")  # reused, but never a file or a path under one
     chosen = make_preset(preset, resolve_env_id(env), steps or None)
-    result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None, workers=workers or None)
+    with claim_output(out, "directory"):
+        result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None,
+                                      workers=workers or None)  # fmt: skip
     typer.echo(render_markdown(result))
     failed = sum(r.status == "failed" for r in runs)
     if failed:

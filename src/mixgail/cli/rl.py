@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from mixgail.cli.app import app
 from mixgail.errors import MixgailError
-from mixgail.outputs import prepare_run_dir
+from mixgail.outputs import claim_output
+
+if TYPE_CHECKING:
+    from mixgail.trainers.rl import ExpertConfig
 
 
 @app.command()
@@ -36,7 +40,7 @@ def expert(
     TensorBoard logs, checkpoints, policy.pt (final) and policy_best.pt (best evaluation).
     """
     from mixgail.envs.make import resolve_env_id
-    from mixgail.trainers.rl import ExpertConfig, train_expert
+    from mixgail.trainers.rl import ExpertConfig
 
     if steps <= 0:
         raise MixgailError(f"--steps must be > 0, got {steps}")
@@ -56,7 +60,14 @@ def expert(
         **{k: v for k, v in overrides.items() if v is not None},
     )  # fmt: skip
     config.validate()
-    prepare_run_dir(out, resume, force, checkpoint="state.pt", log=lambda line: typer.echo(line, err=True))
+    with claim_output(out, "run", force=force, resume=resume, checkpoint="state.pt"):
+        _train(config, out, resume, steps)
+
+
+def _train(config: ExpertConfig, out: Path, resume: bool, steps: int) -> None:
+    """Train (or resume with the saved config and a new budget), holding --out's lock."""
+    from mixgail.trainers.rl import ExpertConfig, train_expert
+
     if resume:
         from mixgail.checkpoint import load_checkpoint
 

@@ -17,7 +17,8 @@ import typer
 
 from mixgail.cli.app import app
 from mixgail.errors import MixgailError
-from mixgail.outputs import prepare_run_dir
+from mixgail.locking import OutputLock
+from mixgail.outputs import claim_output
 
 TRAIN_ALGOS = ("gail", "mixgail", "mixgail-gradient", "bc")
 
@@ -79,10 +80,9 @@ class TrainOptions:
             raise MixgailError("--algo gail does not use negative demonstrations (drop --negative)")
 
 
-def _prepare(options: TrainOptions, checkpoint: str) -> None:
-    """The output-directory rules (mixgail.outputs.prepare_run_dir), before anything is written."""
-    prepare_run_dir(options.out, options.resume, options.force, checkpoint=checkpoint,
-                    log=lambda line: typer.echo(line, err=True))
+def _claim(options: TrainOptions, checkpoint: str) -> OutputLock:
+    """Lock --out and apply the run-directory rules (mixgail.outputs.claim_output)."""
+    return claim_output(options.out, "run", force=options.force, resume=options.resume, checkpoint=checkpoint)
 
 
 def run_training(options: TrainOptions) -> None:
@@ -101,8 +101,8 @@ def run_training(options: TrainOptions) -> None:
 
         config = BCConfig(env=env_id, expert=str(options.expert), steps=options.steps, seed=options.seed)
         expert = load_demonstrations(options.expert, env=env_id)  # bad data fails before --force deletes
-        _prepare(options, checkpoint="policy.pt")
-        _, last = train_bc(config, options.out, expert=expert)
+        with _claim(options, checkpoint="policy.pt"):
+            _, last = train_bc(config, options.out, expert=expert)
         typer.echo(
             f"bc: {options.steps} gradient steps, eval return {last['eval_return']:.4g}, "
             f"scaled performance {last['scaled_performance']:.3f}; policy at {options.out / 'policy.pt'}"
@@ -140,8 +140,8 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
     train_adversarial = getattr(adversarial, "train_adversarial", None)
     if train_adversarial is None:
         raise MixgailError(f"--algo {options.algo} is not available yet (the adversarial trainer is not wired)")
-    _prepare(options, checkpoint=getattr(adversarial, "CHECKPOINT_FILE", "checkpoint.pt"))
-    last = train_adversarial(config, options.out, resume=options.resume) or {}
+    with _claim(options, checkpoint=getattr(adversarial, "CHECKPOINT_FILE", "checkpoint.pt")):
+        last = train_adversarial(config, options.out, resume=options.resume) or {}
     if "eval_return" in last:
         typer.echo(
             f"{options.algo}: {options.steps} env steps, eval return {last['eval_return']:.4g}, "

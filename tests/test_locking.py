@@ -1,0 +1,73 @@
+"""mixgail.locking: one writer per output; a live holder refuses, a dead one's lock is taken over."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mixgail.errors import MixgailError
+from mixgail.locking import OutputLock, lock_path, read_holder
+
+HOLDER = """
+import sys, time
+from mixgail.locking import OutputLock
+lock = OutputLock(sys.argv[1], command="holder").acquire()
+print("locked", flush=True)
+time.sleep(120)
+"""
+
+
+def hold_lock(target: Path) -> subprocess.Popen:
+    """Another process that takes ``target``'s lock and keeps it until killed."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(target)], stdout=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout.readline().strip() == "locked"
+    return proc
+
+
+def test_lock_file_holds_pid_and_host_and_is_removed(tmp_path) -> None:
+    target = tmp_path / "run"
+    with OutputLock(target, command="mixgail train") as lock:
+        assert lock.path == lock_path(target) and lock.path.parent == tmp_path
+        holder = read_holder(lock.path)
+        assert holder["pid"] == os.getpid() and holder["host"] == socket.gethostname()
+        assert holder["command"] == "mixgail train"
+    assert not lock.path.exists() and not target.exists()
+
+
+def test_a_live_holder_refuses_a_second_writer(tmp_path) -> None:
+    target = tmp_path / "run"
+    proc = hold_lock(target)
+    try:
+        with pytest.raises(MixgailError, match=rf"in use by another mixgail process \(pid {proc.pid} on .*holder"):
+            OutputLock(target).acquire()
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_a_killed_holder_leaves_a_stale_lock_that_is_taken_over(tmp_path) -> None:
+    target = tmp_path / "run"
+    proc = hold_lock(target)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert json.loads(lock_path(target).read_text())["pid"] == proc.pid  # left behind by kill -9
+    said: list[str] = []
+    with OutputLock(target, log=said.append):
+        assert read_holder(lock_path(target))["pid"] == os.getpid()
+    assert len(said) == 1 and "stale lock" in said[0] and str(proc.pid) in said[0]
+
+
+def test_a_garbled_lock_file_without_holder_is_stale(tmp_path) -> None:
+    target = tmp_path / "data"
+    lock_path(target).write_text("{half a json")
+    with OutputLock(target):
+        pass
+    assert not lock_path(target).exists()
