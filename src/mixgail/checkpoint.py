@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 import pickle
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +29,12 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
     A reader never sees a half-written file, and a crash leaves the old file (if any) intact.
     """
+    from mixgail.outputs import temp_sibling
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = temp_sibling(path)  # recognisable: the next run removes it if a kill -9 leaves it
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)

@@ -33,6 +33,8 @@ DATASET_FORMAT = "mixgail-demonstrations"
 """``metadata.json["mixgail"]["format"]`` of a mixgail dataset (see mixgail.data.demonstrations)."""
 TEMP_MARK = ".mixgail-tmp-"
 """Part of the name of every temporary file or folder mixgail writes next to an output."""
+OLD_MARK = ".mixgail-old-"
+"""Part of the name an output is moved to while its replacement is renamed into place."""
 
 KINDS = {
     "run": "a mixgail run directory",
@@ -151,19 +153,26 @@ def remove_output(path: str | os.PathLike) -> None:
         path.unlink(missing_ok=True)
 
 
-def temp_sibling(path: str | os.PathLike) -> Path:
+def temp_sibling(path: str | os.PathLike, mark: str = TEMP_MARK) -> Path:
     """A fresh temporary name next to ``path`` (same file system: the final rename is atomic).
 
-    The name keeps ``path``'s suffix (writers pick formats by it) and carries
-    :data:`TEMP_MARK` and this process's id, so leftovers of a killed write can be found.
+    The name keeps ``path``'s suffix (writers pick formats by it) and carries ``mark``
+    (:data:`TEMP_MARK`, or :data:`OLD_MARK` for the old output during a replacement) and this
+    process's id, so leftovers of a killed write can be found.
     """
     path = Path(path)
-    return path.parent / f".{path.name}{TEMP_MARK}{os.getpid()}-{uuid.uuid4().hex[:8]}{path.suffix}"
+    return path.parent / f".{path.name}{mark}{os.getpid()}-{uuid.uuid4().hex[:8]}{path.suffix}"
 
 
-def is_temp(name: str) -> bool:
-    """True for a name made by :func:`temp_sibling`."""
-    return name.startswith(".") and TEMP_MARK in name
+def _is_leftover(entry: Path) -> bool:
+    name = entry.name
+    if not name.startswith("."):
+        return False
+    if TEMP_MARK in name:
+        return True
+    # An old output moved aside is only garbage once its replacement is in place: a kill
+    # between the two renames leaves the old one as the only copy, which is kept.
+    return OLD_MARK in name and (entry.parent / name[1 : name.index(OLD_MARK)]).exists()
 
 
 def remove_leftovers(directory: str | os.PathLike, name: str | None = None, recursive: bool = False) -> list[Path]:
@@ -174,13 +183,13 @@ def remove_leftovers(directory: str | os.PathLike, name: str | None = None, recu
     also looks in subdirectories (a run's ``checkpoints/``). Returns what was removed.
     """
     directory = Path(directory)
-    prefix = f".{name}{TEMP_MARK}" if name is not None else None
+    prefixes = (f".{name}{TEMP_MARK}", f".{name}{OLD_MARK}") if name is not None else None
     removed: list[Path] = []
     if not directory.is_dir():
         return removed
     pattern = "**/.*" if recursive else ".*"
     for entry in sorted(directory.glob(pattern)):
-        if not is_temp(entry.name) or (prefix is not None and not entry.name.startswith(prefix)):
+        if (prefixes is not None and not entry.name.startswith(prefixes)) or not _is_leftover(entry):
             continue
         remove_output(entry)
         removed.append(entry)
@@ -217,10 +226,11 @@ def _to_stderr(line: str) -> None:
 
 def claim_output(path: str | os.PathLike, kind: str, *, force: bool = False, resume: bool = False,
                  checkpoint: str = "", log: Callable[[str], None] = _to_stderr) -> OutputLock:
-    """What every writing command does first: lock ``path`` for this process, then apply the
-    rules of :func:`check_output` (a run directory: :func:`prepare_run_dir`, which also deletes
-    the run ``--force`` replaces). Returns the held lock; use it as ``with claim_output(...):``
-    around the whole write.
+    """What every writing command does first: lock ``path`` for this process, apply the rules
+    of :func:`check_output` (a run directory: :func:`prepare_run_dir`, which also deletes the
+    run ``--force`` replaces), and remove the temporaries a killed earlier write of the same
+    output left (:func:`remove_leftovers`). Returns the held lock; use it as
+    ``with claim_output(...):`` around the whole write.
 
     Raises:
         MixgailError: another live mixgail process writes ``path`` (``--force`` never overrides
@@ -236,6 +246,14 @@ def claim_output(path: str | os.PathLike, kind: str, *, force: bool = False, res
             prepare_run_dir(path, resume, force, checkpoint=checkpoint, log=log)
         elif check_output(path, kind, force=force):
             log(replace_message(path, kind))
+        # Under the lock no live writer owns a temporary: what is there was left by a kill.
+        if kind in ("run", "directory"):
+            removed = remove_leftovers(path, recursive=True)
+        else:
+            removed = remove_leftovers(path.parent, name=path.name)
+        if removed:
+            log(f"removed {len(removed)} temporary file(s) left by an interrupted write: "
+                + ", ".join(str(p) for p in removed[:3]) + (" ..." if len(removed) > 3 else ""))
     except BaseException:
         lock.release()
         raise

@@ -383,3 +383,54 @@ def test_lock_of_a_killed_writer_is_taken_over(tmp_path, capsys, dataset) -> Non
     code, _, err = run(capsys, *command_args("train", out, dataset), "--force")
     assert code == 0, err
     assert "stale lock" in err and f"pid {holder.pid}" in err and (out / "policy.pt").is_file()
+
+
+# -- 9: temporaries left by kill -9 during a write are removed by the next run -------------------
+_KILLED_WRITE = """
+import os, signal, sys
+import mixgail.checkpoint as ckpt
+import mixgail.data.demonstrations as demos
+from mixgail.cli import main
+die = lambda *a, **k: os.kill(os.getpid(), signal.SIGKILL)
+if sys.argv[1] == "checkpoint":  # killed between writing a checkpoint's bytes and its rename
+    ckpt.os.fsync = die
+    ckpt.atomic_write_bytes(sys.argv[2], b"half a checkpoint")
+else:  # killed after the dataset's temp folder is written, before it is renamed into place
+    demos._replace = die
+    main(sys.argv[2:])
+"""
+
+
+def kill_during_write(*args: str) -> None:
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run([sys.executable, "-c", _KILLED_WRITE, *args], env=env, capture_output=True, timeout=120)
+    assert proc.returncode == -9, proc.stderr
+
+
+def hidden(path: Path) -> list[str]:
+    return sorted(p.name for p in path.rglob(".*"))
+
+
+def test_kill_during_checkpoint_write_then_resume_cleans_up(tmp_path, capsys, dataset) -> None:
+    out = tmp_path / "run"
+    args = ["train", "--algo", "gail", "--env", RCCAR, "--expert", str(dataset), "--num-envs", "1",
+            "--rollout-steps", "32", "--eval-episodes", "1", "--out", str(out)]  # fmt: skip
+    assert run(capsys, *args, "--steps", "32")[0] == 0
+    kill_during_write("checkpoint", str(out / "checkpoint.pt"))
+    assert hidden(out), "the killed write left no temporary file"
+    code, _, err = run(capsys, *args, "--steps", "64", "--resume")
+    assert code == 0, err
+    assert hidden(out) == [] and "left by an interrupted write" in err
+
+
+def test_kill_during_dataset_save_then_rerun_cleans_up(tmp_path, capsys) -> None:
+    target = tmp_path / "data"
+    kill_during_write("collect", *collect_args(target))
+    assert hidden(tmp_path) and not target.exists()
+    code, _, err = run(capsys, *collect_args(target))
+    assert code == 0, err
+    assert hidden(tmp_path) == [] and "left by an interrupted write" in err

@@ -17,7 +17,6 @@ import json
 import math
 import os
 import shutil
-import uuid
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -302,15 +301,15 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
     from minari.data_collector import EpisodeBuffer
     from minari.dataset.minari_storage import MinariStorage
 
-    from mixgail.outputs import check_output, ensure_free_space
+    from mixgail.outputs import check_output, ensure_free_space, temp_sibling
 
     target = Path(path)
     check_output(target, "dataset", force=force, what="")  # force replaces only a mixgail dataset
     target.parent.mkdir(parents=True, exist_ok=True)  # like every other output path
     ensure_free_space(target.parent, _size_bound(demos))
-    token = uuid.uuid4().hex[:8]
-    # Absolute: Minari's size bookkeeping joins relative paths twice.
-    tmp = target.parent.absolute() / f".{target.name}.tmp-{token}"
+    # Absolute: Minari's size bookkeeping joins relative paths twice. A recognisable name: the
+    # next save of this dataset removes it if a kill -9 leaves it (mixgail.outputs).
+    tmp = temp_sibling(target.absolute())
     try:
         storage = MinariStorage.new(
             tmp,
@@ -401,7 +400,9 @@ def _replace(tmp: Path, target: Path) -> None:
     if not target.exists():
         os.replace(tmp, target)  # atomic on one filesystem
         return
-    old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
+    from mixgail.outputs import OLD_MARK, temp_sibling
+
+    old = temp_sibling(target, mark=OLD_MARK)
     os.replace(target, old)
     try:
         os.replace(tmp, target)
@@ -576,6 +577,8 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
     from minari.namespace import create_namespace, list_local_namespaces
     from minari.storage.datasets_root_dir import get_dataset_path
 
+    from mixgail.outputs import temp_sibling
+
     load_demonstrations(path)  # validate before copying
     try:
         namespace = parse_dataset_id(dataset_id)[0]
@@ -586,7 +589,7 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
         raise MixgailError(f"Minari dataset {dataset_id} already exists at {destination} (pass --force)")
     if namespace is not None and namespace not in list_local_namespaces():
         create_namespace(namespace)
-    tmp = destination.parent / f".{destination.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp = temp_sibling(destination)
     try:
         shutil.copytree(Path(path), tmp / "data")
         meta_file = tmp / "data" / _METADATA_FILE
