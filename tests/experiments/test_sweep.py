@@ -127,3 +127,65 @@ def test_ctrl_c_stops_cleanly_and_leaves_resumable_state(tmp_path: Path, data_di
     short = [RunSpec(s.run_dir, {**s.config, "steps": max(steps_before) + 256}) for s in specs]
     results = run_sweep(short, workers=2, show_progress=False, log=lambda m: None)
     assert [r.status for r in results] == ["done", "done"]
+
+
+SWEEP_SCRIPT = (
+    "import json, sys\n"
+    "from mixgail.experiments.sweep import RunSpec, run_sweep\n"
+    "if __name__ == '__main__':\n"
+    "    specs = [RunSpec(**d) for d in json.load(open(sys.argv[1]))]\n"
+    "    import inspect\n"
+    "    grace = {'stop_grace': float(sys.argv[2])} if 'stop_grace' in inspect.signature(run_sweep).parameters else {}\n"
+    "    try:\n"
+    "        run_sweep(specs, workers=1, show_progress=False, **grace)\n"
+    "    except KeyboardInterrupt:\n"
+    "        print('interrupted', flush=True); sys.exit(130)\n"
+)
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "ctrl-c twice"])
+def test_ctrl_c_cancels_runs_not_started(how: str, tmp_path: Path, data_dir: Path) -> None:
+    """Three runs on one worker: after a Ctrl-C (SIGINT to the process group) the two runs
+    not started never start, the running one stops after the grace period (at once on a
+    second Ctrl-C) with its checkpoint, and nothing of the sweep is left running."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    specs = _specs(tmp_path / "runs", data_dir, steps=10**7, seeds=2)[:3]
+    (tmp_path / "specs.json").write_text(json.dumps([{"run_dir": s.run_dir, "config": s.config} for s in specs]))
+    grace = 3.0 if how == "ctrl-c" else 300.0
+    proc = subprocess.Popen([sys.executable, "-c", SWEEP_SCRIPT, str(tmp_path / "specs.json"), str(grace)],
+                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    first = Path(specs[0].run_dir) / "checkpoint.pt"
+    try:
+        deadline = time.monotonic() + 120
+        while not first.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert first.exists(), "the first run never wrote a checkpoint"
+        os.killpg(proc.pid, signal.SIGINT)
+        started = time.monotonic()
+        if how == "ctrl-c twice":
+            time.sleep(1.0)
+            os.killpg(proc.pid, signal.SIGINT)
+        output, _ = proc.communicate(timeout=60)
+        took = time.monotonic() - started
+    finally:  # a sweep that does not stop must not outlive the test
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130 and "2 run(s) not started are cancelled" in output, output
+    assert took < (grace + 10 if how == "ctrl-c" else 10), took
+    left: list[str] = []
+    for _ in range(20):  # nothing of the sweep's process group may be left (the tracker exits last)
+        left = subprocess.run(["ps", "-o", "pid,stat,args", "-g", str(proc.pid)], capture_output=True,
+                              text=True).stdout.strip().splitlines()[1:]  # fmt: skip
+        left = [line for line in left if " Z" not in line]
+        if not left:
+            break
+        time.sleep(0.25)
+    assert not left, left
+    assert first.exists() and not any(Path(s.run_dir).exists() for s in specs[1:])

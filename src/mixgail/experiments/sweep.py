@@ -1,11 +1,13 @@
-"""Running many training runs: a local process pool (default) or a Ray cluster.
+"""Running many training runs: local processes (default, one per run) or a Ray cluster.
 
 Each run is a :class:`RunSpec` (a run directory and a resolved config, plain JSON values), so
 both backends ship the same thing and write the same directory layout. A run directory is
 finished when it holds ``done.json``; a sweep run again skips finished runs and resumes
 unfinished ones from their last checkpoint. A run that raises is retried once (resuming
-from its checkpoint) and reported if it fails again. Ctrl-C stops the sweep; every run keeps
-its last checkpoint, so the same command continues it.
+from its checkpoint) and reported if it fails again. Ctrl-C stops the sweep: the first stops
+submitting and cancels every run not started, the second (or :data:`STOP_GRACE_S` later)
+terminates the running ones; every run keeps its last checkpoint, so the same command
+continues it.
 """
 
 from __future__ import annotations
@@ -13,6 +15,9 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
+import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,6 +29,8 @@ from mixgail.errors import MixgailError
 
 BACKENDS = ("local", "ray")
 DONE_FILE = "done.json"
+STOP_GRACE_S = 10.0
+"""After the first Ctrl-C, running runs get this long to finish before they are terminated."""
 
 
 @dataclass(frozen=True)
@@ -138,16 +145,21 @@ def run_sweep(
     address: str | None = None,
     show_progress: bool = True,
     log: Callable[[str], None] = print,
+    stop_grace: float = STOP_GRACE_S,
 ) -> list[RunResult]:
     """Run every spec (skipping finished ones); returns one result per spec, in order.
 
     Args:
         specs: the runs.
-        backend: "local" (a process pool, one worker per core, one torch thread each) or "ray".
+        backend: "local" (spawned processes, at most one per core at a time, one torch thread
+            each) or "ray".
         workers: pool size (local; default ``os.cpu_count()``).
         address: Ray cluster address (default: start a local Ray instance).
         show_progress: live display of runs done and time left.
         log: where one-line status messages go.
+        stop_grace: local backend: seconds that running runs get after the first Ctrl-C
+            (which cancels every run not started) before they are terminated; a second
+            Ctrl-C terminates them at once. Either way each keeps its last checkpoint.
     """
     if backend not in BACKENDS:
         raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
@@ -164,8 +176,11 @@ def run_sweep(
     progress.runs_done = len(results)
     try:
         if pending:
-            runner = _run_local if backend == "local" else _run_ray
-            for result in runner(pending, workers, address, progress):
+            if backend == "local":
+                results_iter = _run_local(pending, workers, address, progress, log=log, grace=stop_grace)
+            else:
+                results_iter = _run_ray(pending, workers, address, progress)
+            for result in results_iter:
                 results[result.run_dir] = result
                 progress.runs_done += 1
                 if result.status == "failed":
@@ -179,62 +194,124 @@ def run_sweep(
     return [results[s.run_dir] for s in specs]
 
 
-def _run_local(specs: Sequence[RunSpec], workers: int | None, address: str | None, progress: _Progress):
-    """A spawn-context process pool. A worker process that dies (killed, out of memory)
-    breaks the pool: its runs count as failed attempts and a fresh pool takes over. Scripts
-    that call this need the usual ``if __name__ == "__main__":`` guard (spawn re-imports)."""
-    import concurrent.futures as cf
+class _StopRequest:
+    """SIGINT during a local sweep: the first stops submitting and cancels what has not
+    started, the second (or the grace period running out) terminates the running children.
+    A flag read by the scheduling loop, so no KeyboardInterrupt lands in the middle of it."""
+
+    def __init__(self, grace: float) -> None:
+        self.grace = grace
+        self.count = 0
+        self.deadline = float("inf")
+        self._previous: Any = None
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.count += 1
+        if self.count == 1:
+            self.deadline = time.monotonic() + self.grace
+
+    @property
+    def terminate_now(self) -> bool:
+        return self.count >= 2 or time.monotonic() >= self.deadline
+
+    def __enter__(self) -> _StopRequest:
+        try:
+            self._previous = signal.signal(signal.SIGINT, self)
+        except ValueError:  # not the main thread: Ctrl-C cannot reach us here anyway
+            self._previous = None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def _child_main(spec: RunSpec, conn: Any) -> None:
+    """One run in a spawned process. SIGINT is the parent's to handle (Ctrl-C reaches the
+    whole process group): the parent decides whether a running run finishes or stops."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker_init()
+    conn.send(run_one(spec))
+    conn.close()
+
+
+def _start_child(ctx: Any, spec: RunSpec) -> tuple[Any, Any]:
+    receive, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child_main, args=(spec, send), daemon=True)
+    # Ignored while it starts, so that a Ctrl-C during its interpreter's start-up cannot kill
+    # it half-way (an ignored SIGINT stays ignored across exec, and Python then keeps it so).
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
+    try:
+        proc.start()
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    send.close()
+    return proc, receive
+
+
+def _stop_children(running: dict[str, tuple[Any, Any]], timeout: float = 5.0) -> None:
+    """SIGTERM every running child, SIGKILL what is left after ``timeout`` seconds."""
+    for proc, _ in running.values():
+        proc.terminate()
+    deadline = time.monotonic() + timeout
+    for proc, _ in running.values():
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+
+
+def _run_local(specs: Sequence[RunSpec], workers: int | None, address: str | None, progress: _Progress,
+               log: Callable[[str], None] = print, grace: float = STOP_GRACE_S):
+    """At most ``workers`` runs at a time, each in its own spawned process (a clean
+    interpreter, no forked torch state), so that nothing is queued inside a pool where Ctrl-C
+    cannot reach it. A run whose process dies (killed, out of memory) is a failed attempt.
+    Ctrl-C: see :class:`_StopRequest`; it ends in KeyboardInterrupt once every child is gone.
+    Scripts that call this need the usual ``if __name__ == "__main__":`` guard (spawn)."""
     import multiprocessing as mp
+    from multiprocessing.connection import wait
 
     workers = max(1, min(workers or os.cpu_count() or 1, len(specs)))
-    ctx = mp.get_context("spawn")  # a clean interpreter per worker (no forked torch state)
+    ctx = mp.get_context("spawn")
     attempts = {s.run_dir: 0 for s in specs}
     by_dir = {s.run_dir: s for s in specs}
     queue = [s.run_dir for s in specs]
-    while queue:
-        pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
-        futures: dict[cf.Future, str] = {}
-
-        def submit(run_dir: str) -> None:
-            attempts[run_dir] += 1
-            futures[pool.submit(run_one, by_dir[run_dir])] = run_dir
-
+    running: dict[str, tuple[Any, Any]] = {}
+    with _StopRequest(grace) as stop:
         try:
-            for run_dir in queue:
-                submit(run_dir)
-            queue = []
-            while futures and not _broken(pool):
-                done, _ = cf.wait(list(futures), timeout=1.0, return_when=cf.FIRST_COMPLETED)
+            while queue or running:
+                if stop.count and queue:
+                    log(f"stopping: {len(queue)} run(s) not started are cancelled; waiting up to {grace:.0f} s "
+                        f"for the {len(running)} running (Ctrl-C again to stop them now)")
+                    queue = []
+                if stop.count and stop.terminate_now:
+                    break
+                while queue and len(running) < workers:
+                    run_dir = queue.pop(0)
+                    attempts[run_dir] += 1
+                    running[run_dir] = _start_child(ctx, by_dir[run_dir])
+                if not running:
+                    continue
+                ready = wait([proc.sentinel for proc, _ in running.values()], timeout=0.5)
                 progress.update()
-                retry = []
-                for fut in done:
-                    run_dir = futures.pop(fut)
-                    try:
-                        result = fut.result()
-                    except Exception as exc:  # the worker process died, which breaks the pool
-                        result = RunResult(run_dir, "failed", message=f"worker died: {exc}".splitlines()[0])
-                    if result.status == "failed" and attempts[run_dir] < 2:
-                        retry.append(run_dir)
+                for run_dir in [d for d, (proc, _) in running.items() if proc.sentinel in ready]:
+                    proc, receive = running.pop(run_dir)
+                    proc.join()
+                    result = receive.recv() if receive.poll() else RunResult(
+                        run_dir, "failed", message=f"worker died (exit code {proc.exitcode})")
+                    receive.close()
+                    if result.status == "failed" and attempts[run_dir] < 2 and not stop.count:
+                        queue.insert(0, run_dir)
                         continue
                     result.attempts = attempts[run_dir]
                     yield result
-                if _broken(pool):
-                    queue = retry
-                else:
-                    for run_dir in retry:
-                        submit(run_dir)
-            # A broken pool: what is still in it starts again in a fresh one.
-            queue += list(futures.values())
-        except KeyboardInterrupt:
-            for fut in futures:
-                fut.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _broken(pool) -> bool:
-    return bool(getattr(pool, "_broken", False))
+        finally:
+            if running:
+                log(f"stopping {len(running)} running run(s); each keeps its last checkpoint")
+                _stop_children(running)
+    if stop.count:
+        raise KeyboardInterrupt
 
 
 def _run_ray(specs: Sequence[RunSpec], workers: int | None, address: str | None, progress: _Progress):
