@@ -179,6 +179,9 @@ def train(
     rollout_steps: int | None = typer.Option(None, "--rollout-steps", help="Steps per sub-env per iteration."),
     eval_every: int | None = typer.Option(None, "--eval-every", help="Evaluate every this many env steps."),
     eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
+    checkpoint_every: int | None = typer.Option(
+        None, "--checkpoint-every", help="Write the resumable checkpoint.pt every this many iterations (default 10)."
+    ),
     threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
     gamma: float | None = typer.Option(None, "--gamma", help="Discount of every reward term."),
     label: str | None = typer.Option(None, "--label", help="The method's name in `mixgail report` (default: the algo)."),
@@ -188,6 +191,7 @@ def train(
         "reward_form": reward_form, "cor_form": cor_form, "cor_method": cor_method,
         "cor_offset": cor_offset, "num_envs": num_envs,
         "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
+        "checkpoint_every": checkpoint_every,
         "torch_threads": threads, "label": label, "gamma": gamma,
     }  # fmt: skip
     run_training(
