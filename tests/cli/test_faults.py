@@ -157,14 +157,16 @@ def dataset(tmp_path_factory) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["experiment", "demo", "render", "collect", "train", "expert"])
-@pytest.mark.parametrize("where", ["file", "under-file"])
+# A file at render's --out is an existing output: see the render tests above.
+@pytest.mark.parametrize(
+    "name, where",
+    [(name, "file") for name in ("experiment", "demo", "collect", "train", "expert")]
+    + [(name, "under-file") for name in ("experiment", "demo", "render", "collect", "train", "expert")],
+)
 def test_out_that_is_a_file_or_under_one(name, where, tmp_path, capsys, dataset) -> None:
     blocker = tmp_path / "blocker"
     blocker.write_text("keep me")
     out = blocker if where == "file" else blocker / "sub" / ("x.gif" if name == "render" else "x")
-    if where == "file" and name == "render":
-        pytest.skip("a file at render's --out is an existing output (see the render tests)")
     code, _, err = run(capsys, *command_args(name, out, dataset))
     assert_one_line_error(code, err, str(blocker))
     assert blocker.read_text() == "keep me" and sorted(p.name for p in tmp_path.iterdir()) == ["blocker"]
