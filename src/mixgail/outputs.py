@@ -1,10 +1,11 @@
 """Output paths: what a command may write, and what ``--force`` may replace.
 
-Every command that writes checks its output with :func:`check_output` *before* it spends time
-or deletes anything. The rule for ``--force`` is the same everywhere: it only replaces
-something mixgail made, recognised by its marker (:func:`made_by_mixgail`), and the command
-says what it replaces. A folder of unrelated files, a plain file where a directory goes, or a
-run where a dataset goes is refused, with or without ``--force``.
+Every command that writes starts with :func:`claim_output`: it locks the output
+(:mod:`mixgail.locking`) and checks it with :func:`check_output` *before* anything is spent or
+deleted. The rule for ``--force`` is the same everywhere: it only replaces something mixgail
+made, recognised by its marker (:func:`made_by_mixgail`), and the command says what it
+replaces. A folder of unrelated files, a plain file where a directory goes, or a run where a
+dataset goes is refused, with or without ``--force``.
 
 Temporary files and folders are named by :func:`temp_sibling` (``.<name>.mixgail-tmp-<pid>-
 <token>``) so that leftovers of a killed write are recognisable: the next run of the same
@@ -83,8 +84,7 @@ def check_parents(path: Path) -> None:
             return
 
 
-def check_output(path: str | os.PathLike, kind: str, force: bool = False, resume: bool = False,
-                 what: str = "--out") -> bool:
+def check_output(path: str | os.PathLike, kind: str, force: bool = False, what: str = "--out") -> bool:
     """Check that ``path`` can be written as a ``kind`` output; nothing is touched.
 
     Args:
@@ -93,7 +93,6 @@ def check_output(path: str | os.PathLike, kind: str, force: bool = False, resume
         kind: "run", "dataset", "animation", or "directory" (a reusable output directory such
             as an experiment's: it may exist, it only has to be a directory).
         force: the command's ``--force``: an existing output of the same kind may be replaced.
-        resume: the command's ``--resume``: an existing run is continued, not replaced.
         what: the option's name in messages ("" for none).
 
     Returns:
@@ -116,8 +115,6 @@ def check_output(path: str | os.PathLike, kind: str, force: bool = False, resume
     if not wants_dir and path.is_dir():
         raise MixgailError(f"{what}{path} is a directory, not a file")
     if kind == "directory" or (wants_dir and not any(path.iterdir())):
-        return False
-    if resume:
         return False
     if not force:
         hint = " or --resume to continue" if kind == "run" else ""
