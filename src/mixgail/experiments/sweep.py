@@ -237,7 +237,9 @@ def _child_main(spec: RunSpec, conn: Any) -> None:
 
 def _start_child(ctx: Any, spec: RunSpec) -> tuple[Any, Any]:
     receive, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child_main, args=(spec, send), daemon=True)
+    # Not a daemon: a run may start processes of its own (daemons may not); the sweep always
+    # joins or terminates its children itself.
+    proc = ctx.Process(target=_child_main, args=(spec, send), daemon=False)
     # Ignored while it starts, so that a Ctrl-C during its interpreter's start-up cannot kill
     # it half-way (an ignored SIGINT stays ignored across exec, and Python then keeps it so).
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
