@@ -436,3 +436,37 @@ def test_kill_during_dataset_save_then_rerun_cleans_up(tmp_path, capsys) -> None
     code, _, err = run(capsys, *collect_args(target))
     assert code == 0, err
     assert hidden(tmp_path) == [] and "left by an interrupted write" in err
+
+
+def test_train_beside_a_running_train_is_refused(tmp_path, capsys, dataset) -> None:
+    """Two real `mixgail train` on one --out: the second (with --force) is refused, and the
+    first finishes with every file its own."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    first = subprocess.Popen(
+        [sys.executable, "-m", "mixgail", "train", "--algo", "gail", "--env", RCCAR, "--expert", str(dataset),
+         "--steps", "3840", "--num-envs", "1", "--rollout-steps", "64", "--eval-every", "3840",
+         "--eval-episodes", "1", "--out", str(out)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "progress.csv").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert first.poll() is None, first.communicate()
+        code, _, err = run(capsys, "train", "--algo", "bc", "--env", RCCAR, "--expert", str(dataset), "--steps", "5",
+                           "--out", str(out), "--force")  # fmt: skip
+        assert_one_line_error(code, err, "in use by another mixgail process", f"pid {first.pid}")
+        _, first_err = first.communicate(timeout=120)
+        assert first.returncode == 0, first_err
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert json.loads((out / "config.json").read_text())["algo"] == "gail"  # still the first run's
