@@ -470,3 +470,33 @@ def test_train_beside_a_running_train_is_refused(tmp_path, capsys, dataset) -> N
             first.kill()
             first.wait()
     assert json.loads((out / "config.json").read_text())["algo"] == "gail"  # still the first run's
+
+
+@pytest.mark.parametrize("code_name", ["EACCES", "ENOTDIR", "EIO"])
+def test_any_os_error_with_errno_is_one_line(code_name, tmp_path, capsys, monkeypatch) -> None:
+    """Environment faults this machine cannot make for real (root ignores permissions): any
+    OSError with an errno becomes one line that names the path."""
+    import errno
+    import os
+
+    from mixgail.locking import OutputLock
+
+    number = getattr(errno, code_name)
+
+    def refuse(self):
+        raise OSError(number, os.strerror(number), str(self.path))
+
+    monkeypatch.setattr(OutputLock, "acquire", refuse)
+    code, _, err = run(capsys, *collect_args(tmp_path / "data"))
+    assert_one_line_error(code, err, os.strerror(number), str(tmp_path))
+
+
+def test_an_os_error_without_errno_is_a_bug_with_its_traceback(tmp_path, monkeypatch) -> None:
+    from mixgail.locking import OutputLock
+
+    def broken(self):
+        raise OSError("no errno: a bug, not the environment")
+
+    monkeypatch.setattr(OutputLock, "acquire", broken)
+    with pytest.raises(OSError, match="a bug"):
+        main(collect_args(tmp_path / "data"))
