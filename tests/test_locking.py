@@ -71,3 +71,17 @@ def test_a_garbled_lock_file_without_holder_is_stale(tmp_path) -> None:
     with OutputLock(target):
         pass
     assert not lock_path(target).exists()
+
+
+def test_leftovers_of_a_live_writer_are_kept(tmp_path) -> None:
+    from mixgail.outputs import remove_leftovers, temp_sibling
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp_path / f".x.pt.mixgail-tmp-{int(dead.stdout)}-0000abcd.pt"
+    stale.write_text("left by a killed write")
+    live = tmp_path / f".y.pt.mixgail-tmp-{os.getppid()}-0000abcd.pt"  # the test runner's parent: alive
+    live.write_text("being written")
+    mine = temp_sibling(tmp_path / "z.pt")
+    mine.write_text("this process's own")
+    assert remove_leftovers(tmp_path) == sorted([stale, mine])
+    assert live.exists()

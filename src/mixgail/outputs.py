@@ -161,12 +161,27 @@ def temp_sibling(path: str | os.PathLike, mark: str = TEMP_MARK) -> Path:
     return path.parent / f".{path.name}{mark}{os.getpid()}-{uuid.uuid4().hex[:8]}{path.suffix}"
 
 
+def _writer_alive(name: str, mark: str) -> bool:
+    """The process named in a :func:`temp_sibling` name still runs (a nested output that
+    another command, holding its own lock, is writing right now)."""
+    pid = name[name.index(mark) + len(mark):].split("-", 1)[0]
+    if not pid.isdigit() or int(pid) == os.getpid():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, but not ours to signal
+        return True
+    return True
+
+
 def _is_leftover(entry: Path) -> bool:
     name = entry.name
     if not name.startswith("."):
         return False
     if TEMP_MARK in name:
-        return True
+        return not _writer_alive(name, TEMP_MARK)
     # An old output moved aside is only garbage once its replacement is in place: a kill
     # between the two renames leaves the old one as the only copy, which is kept.
     return OLD_MARK in name and (entry.parent / name[1 : name.index(OLD_MARK)]).exists()
@@ -176,8 +191,10 @@ def remove_leftovers(directory: str | os.PathLike, name: str | None = None, recu
     """Remove temporary files and folders left in ``directory`` by a killed write.
 
     Only call this while holding the output's lock (:mod:`mixgail.locking`): then no live
-    writer owns them. ``name`` limits it to the temporaries of that one output; ``recursive``
-    also looks in subdirectories (a run's ``checkpoints/``). Returns what was removed.
+    writer of this output owns them; a temporary whose process (named in it) still runs is
+    kept all the same (a nested output another command writes). ``name`` limits it to the
+    temporaries of that one output; ``recursive`` also looks in subdirectories (a run's
+    ``checkpoints/``). Returns what was removed.
     """
     directory = Path(directory)
     prefixes = (f".{name}{TEMP_MARK}", f".{name}{OLD_MARK}") if name is not None else None
