@@ -7,7 +7,6 @@ from pathlib import Path
 import typer
 
 from mixgail.cli.app import app
-from mixgail.errors import MixgailError
 
 datasets_app = typer.Typer(
     name="datasets", help="Inspect and export demonstration datasets.", no_args_is_help=True
