@@ -10,7 +10,8 @@ how a file of the wrong kind is told apart from a corrupt one.
 from __future__ import annotations
 
 import os
-import tempfile
+import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -28,15 +29,23 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
     A reader never sees a half-written file, and a crash leaves the old file (if any) intact.
     """
+    from mixgail.outputs import temp_sibling
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = temp_sibling(path)  # recognisable: the next run removes it if a kill -9 leaves it
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if exc.filename is None:  # a failed write or close names no file: name the target
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -62,6 +71,11 @@ def save_checkpoint(path: str | os.PathLike, state: dict[str, Any]) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return (text.splitlines()[0] if text else type(exc).__name__)[:120]
+
+
 def load_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[str, Any]:
     """Load a checkpoint written by :func:`save_checkpoint`.
 
@@ -71,7 +85,8 @@ def load_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[st
 
     Raises:
         MixgailError: the file is missing, not a torch file, truncated, contains objects that
-            are not weights-only loadable, is not a mixgail checkpoint, or has the wrong kind.
+            are not weights-only loadable (reported as refused, naming the object, never as
+            corrupt), is not a mixgail checkpoint, or has the wrong kind.
             The message names the file.
     """
     path = Path(path)
@@ -79,11 +94,17 @@ def load_checkpoint(path: str | os.PathLike, kind: str | None = None) -> dict[st
         raise MixgailError(f"checkpoint not found: {path}")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        found = re.search(r"(?i)unsupported (?:global: )?GLOBAL ([\w.]+)", str(exc))
+        if found:  # a well-formed pickle that asks for code to run: say so, never "corrupt"
+            raise MixgailError(
+                f"refused checkpoint {path}: it holds objects other than tensors and plain values "
+                f"(it asks for {found.group(1)}), which could run code when loaded; only load files "
+                "from a trusted source"
+            ) from None
+        raise MixgailError(f"cannot read checkpoint {path}: corrupt or truncated file ({_first_line(exc)})") from None
     except Exception as exc:  # torch raises RuntimeError / UnpicklingError / EOFError / ...
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise MixgailError(
-            f"cannot read checkpoint {path}: corrupt or truncated file ({reason[:120]})"
-        ) from None
+        raise MixgailError(f"cannot read checkpoint {path}: corrupt or truncated file ({_first_line(exc)})") from None
     if not isinstance(state, dict) or FORMAT_KEY not in state:
         raise MixgailError(f"{path} is not a mixgail checkpoint")
     if kind is not None and state.get("kind") != kind:

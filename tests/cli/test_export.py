@@ -75,7 +75,7 @@ def _not_a_policy(tmp_path: Path, what: str) -> Path:
     [("plain-dict", "is not a mixgail checkpoint"),
      ("other-kind", "expected a 'policy' checkpoint"),
      ("random", "corrupt or truncated"),
-     ("pickled-code", "Weights only load failed")],
+     ("pickled-code", "refused checkpoint")],
 )  # fmt: skip
 def test_a_non_policy_checkpoint_is_one_error_line(
     what: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -18,21 +18,25 @@ def render(
     max_steps: int = typer.Option(0, "--max-steps", help="Stop after this many steps (default: the env's time limit)."),
     track: str = typer.Option("", "--track", help="Track name (default: the env's default track)."),
     every: int = typer.Option(1, "--every", help="Keep every N-th frame (smaller files for long drives)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing animation at --out (nothing else is ever replaced)."),
 ) -> None:
     """Drive one episode with the scripted driver or a trained policy and write a top-view animation."""
     from mixgail.envs.render import record_drive
+    from mixgail.outputs import check_output, claim_output
 
+    check_output(out, "animation", force=force)  # before anything else
     if policy != "scripted" and not Path(policy).is_file():
         raise FileNotFoundError(2, "No such file or directory", policy)
-    rec = record_drive(
-        env or (None if policy != "scripted" else "mixgail/RCCar-v0"),
-        policy,
-        out,
-        seed=seed,
-        max_steps=max_steps or None,
-        track=track or None,
-        every=every,
-    )
+    with claim_output(out, "animation", force=force):
+        rec = record_drive(
+            env or (None if policy != "scripted" else "mixgail/RCCar-v0"),
+            policy,
+            out,
+            seed=seed,
+            max_steps=max_steps or None,
+            track=track or None,
+            every=every,
+        )
     info = ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
                      for k, v in rec.final_info.items())
     ending = "terminated" if rec.terminated else ("truncated" if rec.truncated else "stopped")

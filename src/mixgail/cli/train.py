@@ -10,7 +10,6 @@ adversarial methods.
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,10 +17,10 @@ import typer
 
 from mixgail.cli.app import app
 from mixgail.errors import MixgailError
+from mixgail.locking import OutputLock
+from mixgail.outputs import claim_output
 
 TRAIN_ALGOS = ("gail", "mixgail", "mixgail-gradient", "bc")
-RUN_MARKERS = ("config.json", "progress.csv")
-"""Files that mark a directory as a mixgail run (only such a directory is replaced by --force)."""
 
 
 @dataclass(frozen=True)
@@ -81,28 +80,9 @@ class TrainOptions:
             raise MixgailError("--algo gail does not use negative demonstrations (drop --negative)")
 
 
-def prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
-    """Apply the output-directory rules before anything is written.
-
-    A missing or empty directory is fine. An existing run needs ``--resume`` (continue it) or
-    ``--force`` (replace it); ``--force`` only ever deletes a directory that holds a mixgail run
-    (a config.json or progress.csv), never an arbitrary one.
-    """
-    if resume:
-        if not out.is_dir():
-            raise MixgailError(f"nothing to resume: {out} does not exist")
-        return
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise MixgailError(f"{out} exists and is not a directory")
-    if not any(out.iterdir()):
-        return
-    if not force:
-        raise MixgailError(f"{out} already exists (pass --force to overwrite or --resume to continue)")
-    if not any((out / marker).exists() for marker in RUN_MARKERS):
-        raise MixgailError(f"{out} is not a mixgail run directory; refusing to overwrite it with --force")
-    shutil.rmtree(out)
+def _claim(options: TrainOptions, checkpoint: str) -> OutputLock:
+    """Lock --out and apply the run-directory rules (mixgail.outputs.claim_output)."""
+    return claim_output(options.out, "run", force=options.force, resume=options.resume, checkpoint=checkpoint)
 
 
 def run_training(options: TrainOptions) -> None:
@@ -121,8 +101,8 @@ def run_training(options: TrainOptions) -> None:
 
         config = BCConfig(env=env_id, expert=str(options.expert), steps=options.steps, seed=options.seed)
         expert = load_demonstrations(options.expert, env=env_id, label="expert")  # fails before --force deletes
-        prepare_out_dir(options.out, options.resume, options.force)
-        _, last = train_bc(config, options.out, expert=expert)
+        with _claim(options, checkpoint="policy.pt"):
+            _, last = train_bc(config, options.out, expert=expert)
         typer.echo(
             f"bc: {options.steps} gradient steps, eval return {last['eval_return']:.4g}, "
             f"scaled performance {last['scaled_performance']:.3f}; policy at {options.out / 'policy.pt'}"
@@ -161,8 +141,8 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
     train_adversarial = getattr(adversarial, "train_adversarial", None)
     if train_adversarial is None:
         raise MixgailError(f"--algo {options.algo} is not available yet (the adversarial trainer is not wired)")
-    prepare_out_dir(options.out, options.resume, options.force)
-    last = train_adversarial(config, options.out, resume=options.resume) or {}
+    with _claim(options, checkpoint=getattr(adversarial, "CHECKPOINT_FILE", "checkpoint.pt")):
+        last = train_adversarial(config, options.out, resume=options.resume) or {}
     if "eval_return" in last:
         typer.echo(
             f"{options.algo}: {int(last.get('env_steps', options.steps))} env steps, eval return {last['eval_return']:.4g}, "
@@ -204,6 +184,9 @@ def train(
     rollout_steps: int | None = typer.Option(None, "--rollout-steps", help="Steps per sub-env per iteration."),
     eval_every: int | None = typer.Option(None, "--eval-every", help="Evaluate every this many env steps."),
     eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
+    checkpoint_every: int | None = typer.Option(
+        None, "--checkpoint-every", help="Write the resumable checkpoint.pt every this many iterations (default 10)."
+    ),
     threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
     gamma: float | None = typer.Option(None, "--gamma", help="Discount of every reward term."),
     label: str | None = typer.Option(None, "--label", help="The method's name in `mixgail report` (default: the algo)."),
@@ -213,6 +196,7 @@ def train(
         "reward_form": reward_form, "cor_form": cor_form, "cor_method": cor_method,
         "cor_offset": cor_offset, "absorbing": absorbing, "num_envs": num_envs,
         "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
+        "checkpoint_every": checkpoint_every,
         "torch_threads": threads, "label": label, "gamma": gamma,
     }  # fmt: skip
     run_training(

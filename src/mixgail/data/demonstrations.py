@@ -17,7 +17,6 @@ import json
 import math
 import os
 import shutil
-import uuid
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -321,22 +320,23 @@ def check_fits_env(demos: Demonstrations, env: str | gym.Env | Any, where: str =
 def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: bool = False) -> Path:
     """Write ``demos`` as a Minari dataset directory at ``path``; returns the path.
 
-    An existing ``path`` is an error unless ``force``; then it is replaced only once the new
+    An existing ``path`` is an error unless ``force`` and it is a mixgail dataset (anything else
+    is never replaced, see :func:`mixgail.outputs.check_output`); then it is replaced only once the new
     dataset is completely written (write to a sibling temporary directory, then rename), so an
     interrupted save never leaves a half-written dataset or destroys the old one.
     """
     from minari.data_collector import EpisodeBuffer
     from minari.dataset.minari_storage import MinariStorage
 
+    from mixgail.outputs import check_output, ensure_free_space, temp_sibling
+
     target = Path(path)
-    if target.exists() and not force:
-        raise MixgailError(f"{target} already exists (pass --force to overwrite)")
-    if target.parent.exists() and not target.parent.is_dir():
-        raise MixgailError(f"{target.parent} is not a directory")
+    check_output(target, "dataset", force=force, what="")  # force replaces only a mixgail dataset
     target.parent.mkdir(parents=True, exist_ok=True)  # like every other output path
-    token = uuid.uuid4().hex[:8]
-    # Absolute: Minari's size bookkeeping joins relative paths twice.
-    tmp = target.parent.absolute() / f".{target.name}.tmp-{token}"
+    ensure_free_space(target.parent, _size_bound(demos))
+    # Absolute: Minari's size bookkeeping joins relative paths twice. A recognisable name: the
+    # next save of this dataset removes it if a kill -9 leaves it (mixgail.outputs).
+    tmp = temp_sibling(target.absolute())
     observation_space, action_space, env_spec = _env_facts(demos)
     try:
         storage = MinariStorage.new(
@@ -376,6 +376,14 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return target
+
+
+def _size_bound(demos: Demonstrations) -> int:
+    """Bytes a saved dataset takes at most: its arrays twice over plus HDF5's overhead
+    (about 24 KB per file and 15 KB per episode, measured), with a margin."""
+    arrays = sum(a.nbytes for a in (demos.obs, demos.actions, demos.rewards, demos.terminated,
+                                    demos.truncated)) + demos.num_episodes * demos.obs[0].nbytes
+    return 2 * arrays + 64 * 1024 + 24 * 1024 * demos.num_episodes
 
 
 def _box(shape: tuple[int, ...]) -> gym.spaces.Box:
@@ -463,7 +471,9 @@ def _replace(tmp: Path, target: Path) -> None:
     if not target.exists():
         os.replace(tmp, target)  # atomic on one filesystem
         return
-    old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
+    from mixgail.outputs import OLD_MARK, temp_sibling
+
+    old = temp_sibling(target, mark=OLD_MARK)
     os.replace(target, old)
     try:
         os.replace(tmp, target)
@@ -552,6 +562,21 @@ def load_demonstrations(
     if env is not None:
         check_fits_env(demos, env, where=str(root))
     return demos
+
+
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+_METADATA_TYPES = {
+    "env_id": (lambda v: isinstance(v, str), "a string"),
+    "label": (lambda v: isinstance(v, str), "a string"),
+    "num_pairs": (_is_count, "an integer"),
+    "obs_shape": (lambda v: isinstance(v, list) and all(map(_is_count, v)), "a list of integers"),
+    "action_shape": (lambda v: isinstance(v, list) and all(map(_is_count, v)), "a list of integers"),
+    "env_kwargs": (lambda v: v is None or isinstance(v, dict), "an object"),
+}
+"""What each value under ``metadata.json["mixgail"]`` must be (check, description)."""
 
 
 def _read_json(root: Path) -> dict[str, Any]:
@@ -657,6 +682,11 @@ def _read_metadata_info(meta: dict[str, Any], root: Path) -> dict[str, Any]:
     missing = [key for key in required if key not in info]
     if missing or not isinstance(meta.get("total_episodes"), int):
         raise MixgailError(f"{root}: {_METADATA_FILE} lacks {', '.join(missing) or 'total_episodes'}")
+    # A hand-edited value of the wrong type must not reach tuple()/int() as a traceback.
+    for key, (ok, kind) in _METADATA_TYPES.items():
+        if key in info and not ok(info[key]):
+            raise MixgailError(f"{root}: {_METADATA_FILE} has mixgail.{key} = {json.dumps(info[key])[:60]}, "
+                               f"expected {kind}")
     return info
 
 
@@ -774,6 +804,8 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
     from minari.namespace import create_namespace, list_local_namespaces
     from minari.storage.datasets_root_dir import get_dataset_path
 
+    from mixgail.outputs import temp_sibling
+
     load_demonstrations(path, label="expert")  # validate before copying (any label will do)
     # Minari's parser accepts an id without -vN and then fails on int(None) (issue 14).
     match = DATASET_ID_RE.fullmatch(dataset_id)
@@ -788,7 +820,7 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
         raise MixgailError(f"Minari dataset {dataset_id} already exists at {destination} (pass --force)")
     if namespace is not None and namespace not in list_local_namespaces():
         create_namespace(namespace)
-    tmp = destination.parent / f".{destination.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp = temp_sibling(destination)
     try:
         shutil.copytree(Path(path), tmp / "data")
         meta_file = tmp / "data" / _METADATA_FILE
