@@ -70,3 +70,13 @@ def test_mean_band_and_auc():
     # A curve 0 -> 1 over [0, 10] has mean 0.5; a flat 1 has mean 1.
     assert area_under_curve(np.array([0.0, 10.0]), np.array([0.0, 1.0])) == pytest.approx(0.5)
     assert area_under_curve(np.array([0.0, 5.0, 10.0]), np.array([1.0, 1.0, 1.0])) == pytest.approx(1.0)
+
+
+def test_one_run_has_no_interval():
+    e = iqm_estimate(np.array([0.7]))
+    assert e.value == pytest.approx(0.7) and np.isnan(e.low) and np.isnan(e.high)
+    assert e.text() == "0.700 [no CI: one seed]"
+    p = probability_of_improvement_estimate(np.array([1.0, 2.0]), np.array([0.5]))
+    assert p.value == 1.0 and np.isnan(p.low)
+    fraction, low, high = performance_profile(np.array([0.5]), np.array([0.0, 1.0]))
+    np.testing.assert_allclose(fraction, [1.0, 0.0]) and np.isnan(low).all()

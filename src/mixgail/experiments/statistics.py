@@ -31,6 +31,8 @@ class Estimate:
     high: float
 
     def text(self, digits: int = 3) -> str:
+        if np.isnan(self.low) or np.isnan(self.high):
+            return f"{self.value:.{digits}f} [no CI: one seed]"
         return f"{self.value:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
 
 
@@ -56,8 +58,9 @@ def _interval(
     samples: tuple[np.ndarray, ...], statistic: Callable[..., np.ndarray], point: float | np.ndarray,
     seed: int, resamples: int, level: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    if all(len(s) < 2 for s in samples):  # one run per task: nothing to resample
-        return np.asarray(point, np.float64), np.asarray(point, np.float64)
+    if any(len(s) < 2 for s in samples):  # a single run says nothing about the spread
+        nan = np.full(np.shape(point), np.nan)
+        return nan, nan
     result = sps.bootstrap(
         samples, statistic, vectorized=True, paired=False, method="percentile",
         n_resamples=resamples, confidence_level=level, rng=np.random.default_rng(seed),
