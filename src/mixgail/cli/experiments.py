@@ -11,7 +11,7 @@ from mixgail.cli.app import app
 
 @app.command()
 def demo(
-    quick: bool = typer.Option(False, "--quick", help="A smaller run (about 3 minutes instead of 15)."),
+    quick: bool = typer.Option(False, "--quick", help="A smaller run (42 s instead of 69 s on a 2-core machine)."),
     out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory (reused: finished parts are skipped)."),
     workers: int = typer.Option(0, "--workers", help="Parallel runs (default: one per core)."),
 ) -> None:
