@@ -19,6 +19,7 @@ import io
 import json
 import math
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,8 @@ class RunLogger:
         columns: initial CSV columns (optional; default: the keys of the first row, in order).
         tensorboard: also write TensorBoard scalars.
         append: continue an existing progress.csv (resume) instead of starting a new one.
+        sinks: callables given every logged row after it is written, e.g. a
+            :class:`mixgail.progress.ConsoleProgress` (the console is a sink of the run log).
     """
 
     def __init__(
@@ -66,7 +69,9 @@ class RunLogger:
         columns: list[str] | None = None,
         tensorboard: bool = True,
         append: bool = False,
+        sinks: Sequence[Callable[[dict[str, Any]], None]] = (),
     ) -> None:
+        self.sinks = list(sinks)
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.csv_path = self.out_dir / "progress.csv"
@@ -120,6 +125,8 @@ class RunLogger:
             for key, value in stats.items():
                 if isinstance(value, (int, float)) and math.isfinite(value):
                     self._tb.add_scalar(key, value, global_step=step)
+        for sink in self.sinks:
+            sink(stats)
 
     def close(self) -> None:
         """Flush and close the files."""
@@ -147,3 +154,16 @@ def read_progress(path: str | os.PathLike) -> list[dict[str, str]]:
     """The rows of a progress.csv as dicts of strings."""
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def logged_env_steps(run_dir: str | os.PathLike) -> int:
+    """Env steps of the last row of a run's progress.csv (0 if none yet or unreadable)."""
+    path = Path(run_dir) / "progress.csv"
+    try:
+        with path.open(newline="") as f:
+            last = None
+            for last in csv.DictReader(f):
+                pass
+        return int(float(last["env_steps"])) if last else 0
+    except (OSError, KeyError, ValueError, TypeError, csv.Error):
+        return 0

@@ -8,6 +8,7 @@ import numpy as np
 import typer
 
 from mixgail.cli.app import app
+from mixgail.cli.console import collect_sink, console_progress, quiet_option
 from mixgail.errors import MixgailError
 
 datasets_app = typer.Typer(
@@ -48,6 +49,7 @@ def collect(
         None, "--max-env-steps", help="Give up after this many env steps (default 20 * pairs + 100 episodes)."
     ),
     force: bool = typer.Option(False, "--force", help="Replace an existing mixgail dataset at --out (nothing else is ever replaced)."),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Collect exactly N state-action pairs with per-episode metadata into a dataset."""
     from mixgail.data.collect import collect as collect_pairs
@@ -55,11 +57,12 @@ def collect(
 
     from mixgail.outputs import claim_output
 
-    with claim_output(out, "dataset", force=force):  # fail before spending time on collection
+    with claim_output(out, "dataset", force=force), \
+            console_progress(pairs, f"collect {label}", quiet, key="pairs", unit="pairs") as progress:
         demos = collect_pairs(
             env, policy, pairs, label, seed, noise=noise, speed_scale=speed_scale,
             deterministic=deterministic, crashed_only=crashed_only, num_envs=num_envs,
-            max_env_steps=max_env_steps, max_return=max_return,
+            max_env_steps=max_env_steps, max_return=max_return, progress=collect_sink(progress),
         )  # fmt: skip
         save_demonstrations(demos, out, force=force)
     ends = episode_ends(demos)

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from mixgail.cli.app import app
+from mixgail.cli.console import console_progress, nothing_to_do, quiet_option, report_interrupt
 from mixgail.errors import MixgailError
 from mixgail.outputs import claim_output
 
@@ -35,6 +36,7 @@ def expert(
     threads: int = typer.Option(1, "--threads", help="torch threads for this run."),
     force: bool = typer.Option(False, "--force", help="Replace an existing run directory."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its state.pt."),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Train an expert with PPO or TRPO on the true reward; writes config.json, progress.csv,
     TensorBoard logs, checkpoints, policy.pt (final) and policy_best.pt (best evaluation).
@@ -61,22 +63,29 @@ def expert(
     )  # fmt: skip
     config.validate()
     with claim_output(out, "run", force=force, resume=resume, checkpoint="state.pt"):
-        _train(config, out, resume, steps)
+        _train(config, out, resume, steps, quiet)
 
 
-def _train(config: ExpertConfig, out: Path, resume: bool, steps: int) -> None:
+def _train(config: ExpertConfig, out: Path, resume: bool, steps: int, quiet: bool = False) -> None:
     """Train (or resume with the saved config and a new budget), holding --out's lock."""
-    from mixgail.trainers.rl import ExpertConfig, train_expert
+    from mixgail.trainers.rl import STATE_KIND, ExpertConfig, train_expert
 
     if resume:
         from mixgail.checkpoint import load_checkpoint
 
-        saved = ExpertConfig.from_dict(load_checkpoint(out / "state.pt", kind="expert_state")["config"])
+        state = load_checkpoint(out / "state.pt", kind=STATE_KIND)
+        saved = ExpertConfig.from_dict(state["config"])
         if (saved.env, saved.algo, saved.seed) != (config.env, config.algo, config.seed):
             raise MixgailError(f"{out} holds a run of {saved.env} / {saved.algo} / seed {saved.seed}; "
                                "resume it with the same --env, --algo and --seed")
         config = ExpertConfig.from_dict({**_asdict(saved), "steps": steps})
-    policy_path = train_expert(config, out, resume=resume)
+        done = int(state["env_steps"])
+        if done >= steps:
+            typer.echo(nothing_to_do(out, done, steps))
+            return
+    with report_interrupt(out, out / "state.pt", STATE_KIND), \
+            console_progress(steps, f"expert {config.algo}", quiet) as progress:
+        policy_path = train_expert(config, out, resume=resume, progress=progress)
     typer.echo(f"wrote {policy_path}")
 
 

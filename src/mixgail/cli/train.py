@@ -16,6 +16,7 @@ from pathlib import Path
 import typer
 
 from mixgail.cli.app import app
+from mixgail.cli.console import checkpoint_env_steps, console_progress, nothing_to_do, quiet_option, report_interrupt
 from mixgail.errors import MixgailError
 from mixgail.locking import OutputLock
 from mixgail.outputs import claim_output
@@ -41,6 +42,7 @@ class TrainOptions:
     out: Path
     resume: bool
     force: bool
+    quiet: bool = False
     extra: tuple[tuple[str, object], ...] = ()
     """Further AdversarialConfig fields given on the command line (name, value)."""
 
@@ -102,7 +104,7 @@ def run_training(options: TrainOptions) -> None:
         config = BCConfig(env=env_id, expert=str(options.expert), steps=options.steps, seed=options.seed)
         expert = load_demonstrations(options.expert, env=env_id, label="expert")  # fails before --force deletes
         with _claim(options, checkpoint="policy.pt"):
-            _, last = train_bc(config, options.out, expert=expert)
+            _, last = train_bc(config, options.out, expert=expert)  # seconds: no progress bar
         typer.echo(
             f"bc: {options.steps} gradient steps, eval return {last['eval_return']:.4g}, "
             f"scaled performance {last['scaled_performance']:.3f}; policy at {options.out / 'policy.pt'}"
@@ -141,8 +143,16 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
     train_adversarial = getattr(adversarial, "train_adversarial", None)
     if train_adversarial is None:
         raise MixgailError(f"--algo {options.algo} is not available yet (the adversarial trainer is not wired)")
-    with _claim(options, checkpoint=getattr(adversarial, "CHECKPOINT_FILE", "checkpoint.pt")):
-        last = train_adversarial(config, options.out, resume=options.resume) or {}
+    checkpoint_file = getattr(adversarial, "CHECKPOINT_FILE", "checkpoint.pt")
+    checkpoint, kind = options.out / checkpoint_file, getattr(adversarial, "CHECKPOINT_KIND", "")
+    with _claim(options, checkpoint=checkpoint_file):
+        done = checkpoint_env_steps(checkpoint, kind) if options.resume else None
+        if done is not None and done >= options.steps:
+            typer.echo(nothing_to_do(options.out, done, options.steps))
+            return
+        with report_interrupt(options.out, checkpoint, kind), \
+                console_progress(options.steps, options.algo, options.quiet) as progress:
+            last = train_adversarial(config, options.out, resume=options.resume, progress=progress) or {}
     if "eval_return" in last:
         typer.echo(
             f"{options.algo}: {int(last.get('env_steps', options.steps))} env steps, eval return {last['eval_return']:.4g}, "
@@ -190,6 +200,7 @@ def train(
     threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
     gamma: float | None = typer.Option(None, "--gamma", help="Discount of every reward term."),
     label: str | None = typer.Option(None, "--label", help="The method's name in `mixgail report` (default: the algo)."),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
     extra = {
@@ -203,7 +214,7 @@ def train(
         TrainOptions(
             algo=algo, env=env, expert=expert, negative=negative, eta0=eta0,
             eta_schedule=eta_schedule, eta_decay=eta_decay, alpha=alpha, bc_epochs=bc_epochs,
-            steps=steps, seed=seed, out=out, resume=resume, force=force,
+            steps=steps, seed=seed, out=out, resume=resume, force=force, quiet=quiet,
             extra=tuple((k, v) for k, v in extra.items() if v is not None),
         )  # fmt: skip
     )

@@ -12,7 +12,6 @@ continues it.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -26,6 +25,7 @@ from typing import Any
 
 from mixgail.checkpoint import atomic_write_text
 from mixgail.errors import MixgailError
+from mixgail.logging import logged_env_steps
 
 BACKENDS = ("local", "ray")
 DONE_FILE = "done.json"
@@ -91,19 +91,6 @@ def _worker_init() -> None:
     torch.set_num_threads(1)
 
 
-def _steps_done(run_dir: Path) -> int:
-    """Env steps of the last row of a run's progress.csv (0 if none yet)."""
-    path = run_dir / "progress.csv"
-    try:
-        with path.open(newline="") as f:
-            last = None
-            for last in csv.DictReader(f):
-                pass
-        return int(float(last["env_steps"])) if last else 0
-    except (OSError, KeyError, ValueError, TypeError, csv.Error):
-        return 0
-
-
 class _Progress:
     """A live display of the sweep: runs done and env steps done over the whole sweep, with
     the time left estimated from the env-step rate so far."""
@@ -128,7 +115,7 @@ class _Progress:
     def update(self) -> None:
         if self._progress is None:
             return
-        done = sum(min(s.budget, s.budget if is_done(s.run_dir) else _steps_done(Path(s.run_dir))) for s in self.specs)
+        done = sum(min(s.budget, s.budget if is_done(s.run_dir) else logged_env_steps(Path(s.run_dir))) for s in self.specs)
         self._progress.update(self._steps, completed=done)
         self._progress.update(self._runs, completed=self.runs_done)
 

@@ -22,6 +22,8 @@ import json
 import math
 import os
 import time
+import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +96,8 @@ class AdversarialTrainer:
         env: the env to train and evaluate in, when not ``config.env`` itself: a callable that
             makes one env (e.g. the env with wrappers); ``config.env`` then records the id of
             the env it makes. Default: ``config.env`` with ``config.env_kwargs``.
+        progress: a sink given every logged row (e.g. :class:`mixgail.progress.ConsoleProgress`);
+            None (the default) keeps the run quiet.
     """
 
     def __init__(
@@ -103,8 +107,10 @@ class AdversarialTrainer:
         negative: Demonstrations | None = None,
         out_dir: str | os.PathLike | None = None,
         env: EnvSource | None = None,
+        progress: Callable[[dict[str, Any]], None] | None = None,
     ) -> None:
         config.validate()
+        self.progress = progress
         self.config = config
         self.env_source = check_env_source(env if env is not None else config.env)
         if config.uses_negative and negative is None:
@@ -201,6 +207,12 @@ class AdversarialTrainer:
         """Run until ``config.steps`` env steps; returns the last evaluation's stats and
         ``env_steps``, the steps actually taken (whole iterations: at least ``config.steps``)."""
         self._open_logger()
+        if self.env_steps >= self.config.steps > 0 and self.iteration > 0:
+            warnings.warn(
+                f"nothing to train: the run is at {self.env_steps:,} env steps, the budget is "
+                f"{self.config.steps:,}; give a larger number of steps to train further",
+                stacklevel=3,
+            )
         if self.iteration == 0 and self.env_steps == 0:
             if self.config.bc_epochs > 0:
                 bc_pretrain(self.policy, self.expert, epochs=self.config.bc_epochs, seed=self.config.seed)
@@ -410,10 +422,15 @@ class AdversarialTrainer:
             "score_reference": self.score_reference.to_dict(),
         }
         atomic_write_text(self.out_dir / "config.json", json.dumps(config, indent=2) + "\n")
-        self.logger = RunLogger(self.out_dir)
+        # A later train() call of the same trainer continues its progress.csv.
+        self.logger = RunLogger(self.out_dir, append=self.iteration > 0, sinks=self._sinks)
+
+    @property
+    def _sinks(self) -> list[Callable[[dict[str, Any]], None]]:
+        return [self.progress] if self.progress is not None else []
 
     def _log(self, evaluation: dict[str, float], stats: dict[str, float]) -> None:
-        if self.logger is None:
+        if self.logger is None and self.progress is None:
             return
         row = {
             "env_steps": float(self.env_steps), "iteration": float(self.iteration),
@@ -423,7 +440,10 @@ class AdversarialTrainer:
         }
         row.update(stats)
         row.update(evaluation)
-        self.logger.log(row, step=self.env_steps)
+        if self.logger is not None:
+            self.logger.log(row, step=self.env_steps)  # feeds the progress sink
+        elif self.progress is not None:  # a run kept in memory: the sink alone
+            self.progress(row)
 
     def _finish(self) -> None:
         if self.out_dir is not None:
@@ -513,7 +533,7 @@ class AdversarialTrainer:
             raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
         self.load_state_dict(state)
         _truncate_progress(self.out_dir / "progress.csv", self.env_steps)
-        self.logger = RunLogger(self.out_dir, append=True)
+        self.logger = RunLogger(self.out_dir, append=True, sinks=self._sinks)
 
 
 def _check_data_env(expert: Demonstrations, negative: Demonstrations | None, env_id: str) -> None:
@@ -548,8 +568,14 @@ def _truncate_progress(path: Path, env_steps: int) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def train_adversarial(config: AdversarialConfig, out_dir: str | os.PathLike, resume: bool = False) -> dict[str, float]:
-    """Load the datasets named in ``config`` and run (or resume) the method into ``out_dir``."""
+def train_adversarial(
+    config: AdversarialConfig,
+    out_dir: str | os.PathLike,
+    resume: bool = False,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, float]:
+    """Load the datasets named in ``config`` and run (or resume) the method into ``out_dir``;
+    ``progress`` is given every logged row (see :class:`AdversarialTrainer`)."""
     from mixgail.data.demonstrations import load_demonstrations
 
     if not config.expert:
@@ -558,7 +584,7 @@ def train_adversarial(config: AdversarialConfig, out_dir: str | os.PathLike, res
         raise MixgailError(f"{config.algo} needs a negative dataset (--negative PATH)")
     expert = load_demonstrations(config.expert, env=config.env, label="expert")
     negative = load_demonstrations(config.negative, env=config.env, label="negative") if config.uses_negative else None
-    trainer = AdversarialTrainer(config, expert, negative, out_dir)
+    trainer = AdversarialTrainer(config, expert, negative, out_dir, progress=progress)
     if resume:
         trainer.resume()
     return trainer.train()

@@ -10,12 +10,15 @@
 
 Each class fixes ``algo`` and passes everything else to :class:`AdversarialConfig`. ``env`` is a
 Gymnasium env id or a callable that makes an env (``lambda: MyWrapper(gym.make(ID))``, for
-wrappers); an env instance is refused with a message saying so.
+wrappers); an env instance is refused with a message saying so. ``progress=True`` shows a
+progress bar (or periodic lines off a terminal) on stderr; by default the API is quiet. A
+``train(n)`` call that finds the run already at ``n`` env steps warns that it did nothing.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 from mixgail.data.demonstrations import Demonstrations
@@ -35,13 +38,19 @@ class _Method:
         negative: Demonstrations | None = None,
         config: AdversarialConfig | None = None,
         out_dir: str | os.PathLike | None = None,
+        progress: bool | Callable[[dict[str, Any]], None] = False,
         **overrides: Any,
     ) -> None:
         source = check_env_source(env)
         fields = config.to_dict() if config is not None else {}
         fields.update(overrides, algo=self.algo, env=env_source_id(source))
         self.config = AdversarialConfig(**fields)
-        self.trainer = AdversarialTrainer(self.config, expert, negative, out_dir, env=source)
+        if progress is True:  # the CLI's console progress; quiet by default
+            from mixgail.progress import ConsoleProgress
+
+            progress = ConsoleProgress(self.config.steps, label=self.algo)
+        self.trainer = AdversarialTrainer(self.config, expert, negative, out_dir, env=source,
+                                          progress=progress or None)
 
     @property
     def policy(self) -> Policy:
@@ -53,6 +62,8 @@ class _Method:
         if steps is not None:
             self.trainer.config.steps = int(steps)
             self.trainer.config.validate()
+            if hasattr(self.trainer.progress, "total"):
+                self.trainer.progress.total = int(steps)
         return self.trainer.train()
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -290,8 +291,16 @@ def _evaluate(config: ExpertConfig, policy: Policy) -> dict[str, float]:
     return stats
 
 
-def train_expert(config: ExpertConfig, out_dir: str | Path, resume: bool = False) -> Path:
+def train_expert(
+    config: ExpertConfig,
+    out_dir: str | Path,
+    resume: bool = False,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> Path:
     """Train a policy on the true reward; returns the path of the final ``policy.pt``.
+
+    ``progress`` is given every logged row (e.g. :class:`mixgail.progress.ConsoleProgress`);
+    None keeps the run quiet.
 
     With ``resume=True`` training continues from ``out_dir/state.pt`` (same config). A resumed
     run reloads the networks, optimiser and RNG states, but restarts the env episodes (they are
@@ -325,7 +334,7 @@ def train_expert(config: ExpertConfig, out_dir: str | Path, resume: bool = False
             rollout = RolloutState.start(env, seed=config.seed)
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "checkpoints").mkdir(exist_ok=True)
-        logger = RunLogger(out_dir, append=resume)
+        logger = RunLogger(out_dir, append=resume, sinks=[progress] if progress is not None else [])
         logger.write_config({**asdict(config), "eval_seeds": list(_protocol(config).seeds)})
         with logger:
             _train_loop(config, run, env, rollout, logger, out_dir)
