@@ -89,8 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"error: {_os_error_line(exc)}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt as exc:  # a long command's message says where it stopped (cli/console.py)
-        print(str(exc) or "interrupted", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
         return 130
     return code if isinstance(code, int) else 0
 

@@ -68,12 +68,13 @@ def interrupted_message(out: Path, checkpoint: Path, kind: str) -> str:
 
 @contextmanager
 def report_interrupt(out: Path, checkpoint: Path, kind: str) -> Iterator[None]:
-    """Turn Ctrl-C into a KeyboardInterrupt whose message says where the run stopped (the CLI
-    prints it and exits 130)."""
+    """On Ctrl-C, print where the run stopped and how to go on, then let the interrupt through
+    (Typer turns it into exit status 130)."""
     try:
         yield
     except KeyboardInterrupt:
-        raise KeyboardInterrupt(interrupted_message(out, checkpoint, kind)) from None
+        typer.echo(interrupted_message(out, checkpoint, kind), err=True)
+        raise
 
 
 def nothing_to_do(out: Path, done: int, steps: int) -> str:

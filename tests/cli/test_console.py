@@ -1,0 +1,64 @@
+"""What long commands print while they run (issue 14): progress lines, -q, Ctrl-C, nothing to do."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mixgail.cli import main
+
+SRC = str(Path(__file__).resolve().parents[2] / "src")
+
+
+def expert_args(out: Path, steps: int, *extra: str) -> list[str]:
+    return ["expert", "--env", "Pendulum-v1", "--steps", str(steps), "--out", str(out), "--num-envs", "2",
+            "--rollout-steps", "128", "--eval-every", "0", "--eval-episodes", "1",
+            "--checkpoint-every", "512", *extra]  # fmt: skip
+
+
+def test_expert_prints_progress_lines_off_a_terminal_and_quiet_turns_them_off(tmp_path: Path, capsys) -> None:
+    assert main(expert_args(tmp_path / "a", 1024)) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert lines and all(line.startswith("expert ppo: ") for line in lines), captured.err
+    assert lines[-1].startswith("expert ppo: 1,024/1,024 env steps (100%), return ")
+    assert captured.out.startswith("wrote ")
+    assert main(expert_args(tmp_path / "b", 512, "-q")) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_resume_with_steps_already_done_says_so(tmp_path: Path, capsys) -> None:
+    assert main(expert_args(tmp_path / "run", 512, "--quiet")) == 0
+    capsys.readouterr()
+    assert main(expert_args(tmp_path / "run", 256, "--resume")) == 0
+    assert capsys.readouterr().out.strip() == f"nothing to do: {tmp_path / 'run'} has 512 env steps, --steps 256"
+
+
+def test_ctrl_c_says_where_the_run_stopped_and_how_to_resume(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mixgail", *expert_args(out, 10_000_000)], start_new_session=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": SRC},
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "state.pt").exists() or len((out / "progress.csv").read_text().splitlines()) < 6:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("interrupted at ") and " env steps; the last checkpoint is at " in last, err
+    assert last.endswith(": rerun the same command with --resume"), err
+    checkpoint = int(last.split("checkpoint is at ")[1].split(":")[0].replace(",", ""))
+    assert checkpoint > 0 and checkpoint % 512 == 0
