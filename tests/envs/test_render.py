@@ -137,3 +137,69 @@ def test_cli_render_checkpoint(tmp_path: Path, capsys: pytest.CaptureFixture):
     # A loaded policy object works too (what the demo calls).
     rec = record_policy_gif("mixgail/RCCar-v0", policy, tmp_path / "obj.gif", seed=1, max_steps=5)
     assert rec.steps == 5 and rec.frames == 6
+
+
+class _ZeroPolicy:
+    """A stand-in policy: zero actions for an env with ``act_dim`` actions."""
+
+    def __init__(self, env_id: str, act_dim: int) -> None:
+        self.env_id, self.act_dim = env_id, act_dim
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return np.zeros((len(obs), self.act_dim), dtype=np.float32)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("pygame") is not None, reason="pygame is installed here")
+def test_classic_control_without_pygame_is_one_line_naming_the_extra(tmp_path: Path):
+    with pytest.raises(MixgailError) as caught:
+        record_drive("Pendulum-v1", _ZeroPolicy("Pendulum-v1", 1), tmp_path / "p.gif", max_steps=2)
+    assert str(caught.value) == 'rendering Pendulum-v1 needs pygame: pip install "gymnasium[classic_control]"'
+    assert not (tmp_path / "p.gif").exists()
+
+
+def test_missing_render_dependency_is_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """The same message where pygame is installed: the failure as Gymnasium raises it."""
+
+    def no_pygame(self):  # noqa: ANN001
+        raise gym.error.DependencyNotInstalled('pygame is not installed, run `pip install "gymnasium[classic_control]"`')
+
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+
+    monkeypatch.setattr(PendulumEnv, "render", no_pygame)
+    with pytest.raises(MixgailError, match=r'^rendering Pendulum-v1 needs pygame: pip install "gymnasium\[classic_control\]"$'):
+        record_drive("Pendulum-v1", _ZeroPolicy("Pendulum-v1", 1), tmp_path / "p.gif", max_steps=2)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="MuJoCo is not installed")
+@pytest.mark.parametrize("gl", ["", "osmesa"])
+def test_mujoco_without_an_opengl_platform_names_mujoco_gl_egl(gl: str, tmp_path: Path):
+    """A fresh process (MuJoCo reads MUJOCO_GL once): no display and no MUJOCO_GL, or osmesa
+    without its library, is one line naming MUJOCO_GL=egl (issue 14's 72-line traceback)."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np, sys\n"
+        "from mixgail.envs.render import record_drive\n"
+        "class P:\n"
+        "    env_id = 'Hopper-v5'\n"
+        "    def act(self, obs, deterministic=True): return np.zeros((len(obs), 3), np.float32)\n"
+        "from mixgail.errors import MixgailError\n"
+        "try:\n"
+        f"    record_drive('Hopper-v5', P(), {str(tmp_path / 'h.gif')!r}, max_steps=2)\n"
+        "except MixgailError as exc:\n"
+        "    print(exc); sys.exit(1)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    if gl:
+        env["MUJOCO_GL"] = gl
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2] / "src")
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("this machine has an OpenGL platform for MuJoCo")
+    assert proc.returncode == 1 and proc.stderr == "", proc.stderr
+    line = proc.stdout.strip()
+    assert line.startswith("rendering Hopper-v5 needs an OpenGL context") and "MUJOCO_GL=egl" in line, line
+    if gl:
+        assert "MUJOCO_GL=osmesa does not work here" in line

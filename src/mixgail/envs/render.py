@@ -11,6 +11,7 @@ blue trail.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -327,7 +328,7 @@ def record_drive(
                 return net.act(np.asarray(obs, dtype=np.float32)[None], deterministic=True)[0]
 
         obs, info = env.reset(seed=seed)
-        frames = [env.render()]
+        frames = [_first_frame(env, env_id)]
         limit = max_steps if max_steps is not None else (env.spec.max_episode_steps or 10**9)
         total, steps, terminated, truncated = 0.0, 0, False, False
         while steps < limit and not (terminated or truncated):
@@ -337,12 +338,63 @@ def record_drive(
             if steps % every == 0 or terminated or truncated or steps == limit:
                 frames.append(env.render())
         rate = fps if fps is not None else env.metadata.get("render_fps", 20) / every
-    finally:
-        env.close()
+    except BaseException:
+        with contextlib.suppress(Exception):  # a renderer that failed to start may fail to close
+            env.close()
+        raise
+    env.close()
     write_animation(frames, out, fps=rate)
     return DriveRecord(path=out, env_id=env_id, frames=len(frames), steps=steps,
                        episode_return=total, terminated=bool(terminated),
                        truncated=bool(truncated), final_info=dict(info))
+
+
+def _first_frame(env: Any, env_id: str) -> np.ndarray:
+    """The first ``env.render()``, with a renderer that cannot start here as one MixgailError
+    naming the fix (pygame for classic control, an OpenGL platform for MuJoCo)."""
+    import gc
+    import sys
+    import warnings
+
+    import gymnasium as gym
+
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _: None  # a half-made MuJoCo viewer complains as it is freed
+    try:
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", module="glfw")  # "DISPLAY is missing": said below
+                return env.render()
+        except gym.error.DependencyNotInstalled as exc:
+            if "pygame" in str(exc):
+                message = f'rendering {env_id} needs pygame: pip install "gymnasium[classic_control]"'
+            else:
+                message = f"rendering {env_id} needs a package that is not installed: {exc}"
+        except Exception as exc:
+            message = _opengl_message(exc, env_id)
+            if message is None:
+                raise
+        gc.collect()  # the failed viewer goes now, while its complaints are muted
+    finally:
+        sys.unraisablehook = hook
+    raise MixgailError(message)
+
+
+def _opengl_message(exc: Exception, env_id: str) -> str | None:
+    """The fix for a MuJoCo renderer without an OpenGL platform (None: not such a failure)."""
+    import traceback
+
+    frames = [frame.filename for frame in traceback.extract_tb(exc.__traceback__)]
+    if not any("mujoco" in name for name in frames) and type(exc).__module__.split(".")[0] != "mujoco":
+        return None
+    gl = os.environ.get("MUJOCO_GL")
+    if gl == "egl":
+        hint = "MUJOCO_GL=egl failed too: install EGL (libegl1) or run it where there is a display"
+    elif gl:
+        hint = f"MUJOCO_GL={gl} does not work here: run it with MUJOCO_GL=egl"
+    else:
+        hint = "run it headless with MUJOCO_GL=egl (e.g. MUJOCO_GL=egl mixgail render ...)"
+    return f"rendering {env_id} needs an OpenGL context and none could be made; {hint}"
 
 
 def record_policy_gif(env_id: str, policy: Any, path: str | Path, seed: int = 0,
