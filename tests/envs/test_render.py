@@ -15,6 +15,9 @@ from mixgail.cli import main
 from mixgail.envs.rccar import RCCarEnv
 from mixgail.envs.rccar_vector import RCCarVectorEnv
 from mixgail.envs.render import (
+    CAPTION_PX,
+    caption_frame,
+    drive_title,
     CAR_COLOUR,
     RAY,
     record_drive,
@@ -104,7 +107,7 @@ def test_record_drive_scripted(tmp_path: Path):
     assert rec.env_id == "mixgail/RCCar-v0" and rec.steps == 30 and rec.frames == 16
     assert not rec.terminated and rec.final_info["progress"] > 0
     with Image.open(rec.path) as im:
-        assert im.n_frames == 16 and im.size == (400, 400)
+        assert im.n_frames == 16 and im.size == (400, 400 + CAPTION_PX)  # the caption strip on top
 
 
 def test_cli_render_scripted_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture):
@@ -203,3 +206,23 @@ def test_mujoco_without_an_opengl_platform_names_mujoco_gl_egl(gl: str, tmp_path
     assert line.startswith("rendering Hopper-v5 needs an OpenGL context") and "MUJOCO_GL=egl" in line, line
     if gl:
         assert "MUJOCO_GL=osmesa does not work here" in line
+
+
+def test_gif_frames_carry_a_caption(tmp_path: Path):
+    rec = record_drive("RCCar-v0", "scripted", tmp_path / "d.gif", seed=1, max_steps=4, title="gail, run seed 3")
+    with Image.open(rec.path) as im:
+        im.seek(2)
+        frame = np.asarray(im.convert("RGB"))
+    strip = frame[:CAPTION_PX]
+    assert (strip.max(axis=-1) < 60).mean() > 0.8 and (strip.min(axis=-1) > 180).any()  # light text on dark
+    # The same text drawn by hand matches the stored frame: the caption names the step.
+    expected = caption_frame(np.zeros((400, 400, 3), np.uint8), "gail, run seed 3 | episode seed 1 | step 2 | return")
+    assert np.abs(strip[:, :150].astype(int) - expected[:CAPTION_PX, :150].astype(int)).max() < 40
+
+
+def test_drive_title_from_checkpoint_metadata():
+    class P:
+        metadata = {"algo": "mixgail", "label": "MixGAIL (exp)", "seed": 2, "env_steps": 100_000}
+
+    assert drive_title(None) == "scripted driver"
+    assert drive_title(P()) == "MixGAIL (exp), run seed 2, 100,000 env steps"

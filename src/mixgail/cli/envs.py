@@ -19,8 +19,12 @@ def render(
     track: str = typer.Option("", "--track", help="Track name (default: the env's default track)."),
     every: int = typer.Option(1, "--every", help="Keep every N-th frame (smaller files for long drives)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing animation at --out (nothing else is ever replaced)."),
+    title: str | None = typer.Option(
+        None, "--title", help="Caption's first part (default: the checkpoint's method, run seed and env steps, or 'scripted driver')."
+    ),
 ) -> None:
-    """Drive one episode with the scripted driver or a trained policy and write a top-view animation."""
+    """Drive one episode with the scripted driver or a trained policy and write an animation,
+    each frame captioned with the driver, episode seed, step and return so far."""
     from mixgail.envs.render import record_drive
     from mixgail.outputs import check_output, claim_output
 
@@ -36,6 +40,7 @@ def render(
             max_steps=max_steps or None,
             track=track or None,
             every=every,
+            title=title,
         )
     info = ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
                      for k, v in rec.final_info.items())

@@ -12,6 +12,7 @@ blue trail.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -29,6 +30,7 @@ from mixgail.outputs import temp_sibling
 __all__ = [
     "CAR_COLOUR",
     "DriveRecord",
+    "caption_frame",
     "record_drive",
     "record_policy_gif",
     "render_top_view",
@@ -264,6 +266,7 @@ def record_drive(
     track: str | None = None,
     every: int = 1,
     fps: float | None = None,
+    title: str | None = None,
 ) -> DriveRecord:
     """Drive one episode with a policy and write it as an animation (``.gif`` / ``.mp4``).
 
@@ -280,6 +283,9 @@ def record_drive(
         track: the env's ``track=`` argument (default: the env's own default).
         every: keep every ``every``-th frame (long drives make big GIFs).
         fps: frames per second of the animation (default: the env's rate / ``every``).
+        title: the caption's first part, the driver (default: ``scripted driver``, or the
+            checkpoint's method, run seed and training steps from its metadata); every frame
+            is captioned ``TITLE | episode seed S | step T | return R`` (R so far).
 
     Raises:
         MixgailError: unknown env, unreadable checkpoint, policy for another env, bad values.
@@ -327,16 +333,22 @@ def record_drive(
             def act(obs: np.ndarray) -> np.ndarray:
                 return net.act(np.asarray(obs, dtype=np.float32)[None], deterministic=True)[0]
 
+        title = title if title is not None else drive_title(net)
+
+        def caption(frame: np.ndarray) -> np.ndarray:
+            return caption_frame(frame, f"{title} | episode seed {seed} | step {steps} | return {total:.4g}")
+
         obs, info = env.reset(seed=seed)
-        frames = [_first_frame(env, env_id)]
+        total, steps = 0.0, 0
+        frames = [caption(_first_frame(env, env_id))]
         limit = max_steps if max_steps is not None else (env.spec.max_episode_steps or 10**9)
-        total, steps, terminated, truncated = 0.0, 0, False, False
+        terminated, truncated = False, False
         while steps < limit and not (terminated or truncated):
             obs, reward, terminated, truncated, info = env.step(act(obs))
             total += float(reward)
             steps += 1
             if steps % every == 0 or terminated or truncated or steps == limit:
-                frames.append(env.render())
+                frames.append(caption(env.render()))
         rate = fps if fps is not None else env.metadata.get("render_fps", 20) / every
     except BaseException:
         with contextlib.suppress(Exception):  # a renderer that failed to start may fail to close
@@ -347,6 +359,40 @@ def record_drive(
     return DriveRecord(path=out, env_id=env_id, frames=len(frames), steps=steps,
                        episode_return=total, terminated=bool(terminated),
                        truncated=bool(truncated), final_info=dict(info))
+
+
+CAPTION_PX = 16
+"""Height of the caption strip above each frame of a drive."""
+
+
+@functools.cache
+def _caption_font() -> Any:
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=11)
+
+
+def caption_frame(frame: np.ndarray, text: str) -> np.ndarray:
+    """``frame (H, W, 3)`` with a dark strip of :data:`CAPTION_PX` rows above it holding
+    ``text``: (H + CAPTION_PX, W, 3) uint8."""
+    frame = np.asarray(frame, dtype=np.uint8)
+    strip = Image.new("RGB", (frame.shape[1], CAPTION_PX), (24, 24, 24))
+    ImageDraw.Draw(strip).text((4, 2), text, fill=(240, 240, 240), font=_caption_font())
+    return np.concatenate([np.asarray(strip, dtype=np.uint8), frame], axis=0)
+
+
+def drive_title(policy: Any) -> str:
+    """Who drives, for the caption: ``scripted driver`` (None) or a checkpoint's method, run
+    seed and training env steps, as far as its metadata says."""
+    if policy is None:
+        return "scripted driver"
+    meta = getattr(policy, "metadata", None) or {}
+    parts = [str(meta.get("label") or meta.get("algo") or "policy")]
+    if "seed" in meta:
+        parts.append(f"run seed {meta['seed']}")
+    if "env_steps" in meta:
+        parts.append(f"{int(meta['env_steps']):,} env steps")
+    return ", ".join(parts)
 
 
 def _first_frame(env: Any, env_id: str) -> np.ndarray:

@@ -447,7 +447,9 @@ class AdversarialTrainer:
 
     def _finish(self) -> None:
         if self.out_dir is not None:
-            self.policy.save(self.out_dir / "policy.pt", metadata={"env_steps": self.env_steps, "algo": self.config.algo})
+            self.policy.save(self.out_dir / "policy.pt", metadata={
+                "env_steps": self.env_steps, "algo": self.config.algo, "seed": self.config.seed,
+                "label": self.config.label or self.config.algo})  # the GIF caption's method and seed
         if self.logger is not None:
             self.logger.close()
             self.logger = None
