@@ -13,9 +13,11 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any, TextIO
 
-__all__ = ["ConsoleProgress", "format_duration"]
+__all__ = ["ConsoleProgress", "console_progress", "format_duration", "pairs_sink"]
 
 
 def format_duration(seconds: float) -> str:
@@ -155,3 +157,23 @@ class ConsoleProgress:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+@contextmanager
+def console_progress(total: int, label: str, quiet: bool, **kwargs: object) -> Iterator[ConsoleProgress | None]:
+    """A ConsoleProgress on stderr, closed at the end; None when ``quiet``."""
+    if quiet:
+        yield None
+        return
+    progress = ConsoleProgress(total, label, **kwargs)  # type: ignore[arg-type]
+    try:
+        yield progress
+    finally:
+        progress.close()
+
+
+def pairs_sink(progress: ConsoleProgress | None) -> Callable[[int, int], None] | None:
+    """The ``progress(pairs_kept, env_steps)`` callback of data collection, as a row sink."""
+    if progress is None:
+        return None
+    return lambda pairs, env_steps: progress({"pairs": pairs, "env_steps": env_steps})

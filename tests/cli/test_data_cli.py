@@ -133,7 +133,9 @@ def test_corrupt_checkpoint(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 
 def test_source_that_never_crashes(tmp_path: Path, capsys: pytest.CaptureFixture[str], pendulum_ckpt: Path) -> None:
     code, _, err = run(capsys, *collect_args(pendulum_ckpt, tmp_path / "d", "--crashed-only", "--max-env-steps", "500"))
-    assert_one_line_error(code, err, "gave up after", "0 crashed")
+    *progress, last = err.strip().splitlines()  # the progress lines, then the one-line error
+    assert all(line.startswith("collect expert: ") for line in progress), err
+    assert_one_line_error(code, last, "gave up after", "0 crashed")
     assert not (tmp_path / "d").exists()
 
 

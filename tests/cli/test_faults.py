@@ -6,6 +6,7 @@ nothing that was there before is lost."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -21,9 +22,13 @@ def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
     return code, captured.out, captured.err
 
 
+PROGRESS_LINE = re.compile(r"^[^:]+: [\d,]+/[\d,]+ (env steps|pairs) \(\d+%\)")
+"""A progress line (mixgail.progress.ConsoleProgress) that a command which got going printed first."""
+
+
 def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
     assert code == 1, err
-    lines = err.strip().splitlines()
+    lines = [line for line in err.strip().splitlines() if not PROGRESS_LINE.match(line)]
     assert len(lines) == 1 and lines[0].startswith("error: "), err
     for fragment in fragments:
         assert fragment in lines[0], err

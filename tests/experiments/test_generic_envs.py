@@ -20,9 +20,9 @@ def _tiny(monkeypatch, env: str) -> None:
     monkeypatch.setitem(presets.NEGATIVE_TRAIN_STEPS, env, 2048)
 
 
-def _check(out: Path, env: str) -> None:
+def _check(out: Path, env: str, progress: bool = False) -> None:
     preset = make_preset("table1", env, steps=4096)
-    paths = prepare_data(preset, out, log=lambda line: None)
+    paths = prepare_data(preset, out, log=lambda line: None, progress=progress)
     expert = load_demonstrations(paths[("expert", preset.methods[0].expert_pairs)])
     assert expert.score_reference is not None and expert.sources[0].startswith("checkpoint(")
     assert "expert_ppo" in expert.sources[0]
@@ -32,9 +32,15 @@ def _check(out: Path, env: str) -> None:
     return expert, negative
 
 
-def test_pendulum_table1_data(tmp_path: Path, monkeypatch) -> None:
+def test_pendulum_table1_data(tmp_path: Path, monkeypatch, capsys) -> None:
     _tiny(monkeypatch, "Pendulum-v1")
-    _, negative = _check(tmp_path, "Pendulum-v1")
+    _, negative = _check(tmp_path, "Pendulum-v1", progress=True)
+    # The data phase's progress (issue 14): each PPO run and collection, to its end, on stderr.
+    err = capsys.readouterr().err.splitlines()
+    for done in ("PPO expert: 2,048/2,048 env steps (100%)", "under-trained PPO: 2,048/2,048 env steps (100%)",
+                 "expert pairs: ", "negative pairs: "):
+        assert any(line.startswith(done) for line in err), (done, err)
+    assert any(line.startswith("negative pairs: ") and "(100%)" in line for line in err), err
     threshold = presets.NEGATIVE_CRITERION["Pendulum-v1"]["max_return"]
     assert all(ep.episode_return < threshold for ep in negative.episodes)
 

@@ -6,13 +6,15 @@ that stdout keeps the commands' one-line results. ``-q/--quiet`` turns it off.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import typer
 
-from mixgail.progress import ConsoleProgress
+from mixgail.progress import console_progress, pairs_sink
+
+__all__ = ["console_progress", "pairs_sink", "quiet_option", "report_interrupt", "nothing_to_do"]
 
 QUIET_HELP = "No progress bar or progress lines (stderr)."
 
@@ -20,26 +22,6 @@ QUIET_HELP = "No progress bar or progress lines (stderr)."
 def quiet_option() -> bool:
     """The ``-q/--quiet`` option shared by train, expert, collect, experiment and demo."""
     return typer.Option(False, "-q", "--quiet", help=QUIET_HELP)
-
-
-@contextmanager
-def console_progress(total: int, label: str, quiet: bool, **kwargs: object) -> Iterator[ConsoleProgress | None]:
-    """A ConsoleProgress on stderr (None with --quiet), closed at the end."""
-    if quiet:
-        yield None
-        return
-    progress = ConsoleProgress(total, label, **kwargs)  # type: ignore[arg-type]
-    try:
-        yield progress
-    finally:
-        progress.close()
-
-
-def collect_sink(progress: ConsoleProgress | None) -> Callable[[int, int], None] | None:
-    """The ``progress(pairs_kept, env_steps)`` callback of data collection, as a row sink."""
-    if progress is None:
-        return None
-    return lambda pairs, env_steps: progress({"pairs": pairs, "env_steps": env_steps})
 
 
 def checkpoint_env_steps(path: Path, kind: str) -> int | None:

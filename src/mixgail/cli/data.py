@@ -8,7 +8,7 @@ import numpy as np
 import typer
 
 from mixgail.cli.app import app
-from mixgail.cli.console import collect_sink, console_progress, quiet_option
+from mixgail.cli.console import console_progress, pairs_sink, quiet_option
 from mixgail.errors import MixgailError
 
 datasets_app = typer.Typer(
@@ -62,7 +62,7 @@ def collect(
         demos = collect_pairs(
             env, policy, pairs, label, seed, noise=noise, speed_scale=speed_scale,
             deterministic=deterministic, crashed_only=crashed_only, num_envs=num_envs,
-            max_env_steps=max_env_steps, max_return=max_return, progress=collect_sink(progress),
+            max_env_steps=max_env_steps, max_return=max_return, progress=pairs_sink(progress),
         )  # fmt: skip
         save_demonstrations(demos, out, force=force)
     ends = episode_ends(demos)

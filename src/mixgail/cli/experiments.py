@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from mixgail.cli.app import app
+from mixgail.cli.console import quiet_option
 
 
 @app.command()
@@ -14,6 +15,7 @@ def demo(
     quick: bool = typer.Option(False, "--quick", help="A smaller run (42 s instead of 69 s on a 2-core machine)."),
     out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory (reused: finished parts are skipped)."),
     workers: int = typer.Option(0, "--workers", help="Parallel runs (default: one per core)."),
+    quiet: bool = quiet_option(),
 ) -> None:
     """The main job on RCCar-v0: scripted expert -> expert and negative datasets -> GAIL vs
     MixGAIL with BC pretraining over several seeds -> Table III, learning curves, drive GIFs."""
@@ -21,7 +23,7 @@ def demo(
     from mixgail.outputs import claim_output
 
     with claim_output(out, "directory"):  # reused, but never a file or a path under one
-        run_demo(out, quick=quick, workers=workers or None)
+        run_demo(out, quick=quick, workers=workers or None, show_progress=not quiet)
 
 
 @app.command()
@@ -34,6 +36,7 @@ def experiment(
     address: str = typer.Option("", "--address", help="Ray cluster address (default: a local Ray instance)."),
     workers: int = typer.Option(0, "--workers", help="Local pool size (default: one per core)."),
     out: Path = typer.Option(..., "--out", help="Experiment directory (rerun to skip finished runs and resume)."),
+    quiet: bool = quiet_option(),
 ) -> None:
     """Run one of the paper's tables as a sweep and write its report."""
     from mixgail.envs.make import resolve_env_id
@@ -54,7 +57,7 @@ def experiment(
     chosen = make_preset(preset, resolve_env_id(env), steps or None)
     with claim_output(out, "directory"):
         result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None,
-                                      workers=workers or None)  # fmt: skip
+                                      workers=workers or None, show_progress=not quiet)  # fmt: skip
     typer.echo(render_markdown(result))
     failed = sum(r.status == "failed" for r in runs)
     if failed:

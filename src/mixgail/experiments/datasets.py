@@ -12,6 +12,7 @@
 
 Everything lands in ``DIR/data``; files that exist are reused, so sweeps and reruns share
 them. ``DIR/data/negative_source.json`` records which checkpoint made the negatives and why.
+With ``progress=True`` each collection and PPO run shows a ConsoleProgress on stderr.
 """
 
 from __future__ import annotations
@@ -26,23 +27,26 @@ from mixgail.checkpoint import atomic_write_text
 from mixgail.data.collect import collect
 from mixgail.data.demonstrations import load_demonstrations, save_demonstrations
 from mixgail.errors import MixgailError
+from mixgail.progress import console_progress, pairs_sink
 
 Log = Callable[[str], None]
 
 
 def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, policy: str = "scripted",
-                   log: Log = print, env_kwargs: dict | None = None) -> Path:
+                   log: Log = print, env_kwargs: dict | None = None, progress: bool = False) -> Path:
     """``data_dir/expert_<pairs>``: exactly ``pairs`` expert pairs (made if missing)."""
     path = data_dir / f"expert_{pairs}"
     if not path.exists():
         log(f"collecting {pairs:,} expert pairs on {env} ({policy})")
-        demos = collect(env, policy, pairs, "expert", seed=seed, num_envs=8, deterministic=policy != "scripted",
-                        env_kwargs=env_kwargs)
+        with console_progress(pairs, "expert pairs", not progress, key="pairs", unit="pairs") as bar:
+            demos = collect(env, policy, pairs, "expert", seed=seed, num_envs=8, deterministic=policy != "scripted",
+                            env_kwargs=env_kwargs, progress=pairs_sink(bar))
         save_demonstrations(demos, path)
     return path
 
 
-def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict | None = None) -> str:
+def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict | None = None,
+                  progress: bool = False) -> str:
     """``scripted`` for the built-in envs; otherwise the best policy of a PPO expert trained
     once into ``data_dir/expert_ppo`` (reused, and resumed if it was interrupted)."""
     from mixgail.experiments.presets import EXPERT_TRAIN_STEPS
@@ -57,12 +61,13 @@ def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict |
     steps = EXPERT_TRAIN_STEPS.get(env, 1_000_000)
     log(f"training a PPO expert on {env} for {steps:,} steps (it makes the expert demonstrations)")
     config = ExpertConfig.for_env(env, algo="ppo", steps=steps, seed=1000, env_kwargs=dict(env_kwargs or {}))
-    train_expert(config, run, resume=(run / "state.pt").exists())
+    with console_progress(steps, "PPO expert", not progress) as bar:
+        train_expert(config, run, resume=(run / "state.pt").exists(), progress=bar)
     return str(best)
 
 
 def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000, log: Log = print,
-                    env_kwargs: dict | None = None) -> Path:
+                    env_kwargs: dict | None = None, progress: bool = False) -> Path:
     """An under-trained policy checkpoint that crashes (made once; see the module doc)."""
     from mixgail.evaluation import evaluate
     from mixgail.nets.policy import Policy
@@ -81,7 +86,9 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
         env=env, algo="ppo", steps=train_steps, seed=seed, checkpoint_every=max(train_steps // 30, 1),
         eval_every=train_steps, eval_episodes=4, env_kwargs=dict(env_kwargs or {}),
     )
-    train_expert(config, run, resume=(run / "config.json").exists() and not (run / "policy.pt").exists())
+    with console_progress(train_steps, "under-trained PPO", not progress) as bar:
+        train_expert(config, run, resume=(run / "config.json").exists() and not (run / "policy.pt").exists(),
+                     progress=bar)
     candidates = []
     for ckpt in sorted((run / "checkpoints").glob("policy_*.pt"), key=lambda p: int(p.stem.split("_")[1])):
         policy = Policy.load(ckpt, env_id=env)
@@ -123,18 +130,19 @@ def _failure_rate(env: str, result: dict) -> float:
 
 
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,
-                     log: Log = print, env_kwargs: dict | None = None) -> Path:
+                     log: Log = print, env_kwargs: dict | None = None, progress: bool = False) -> Path:
     """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from failing drives."""
     from mixgail.experiments.presets import NEGATIVE_CRITERION
 
     path = data_dir / f"negative_{pairs}"
     if not path.exists():
-        source = negative_source(env, data_dir, train_steps, log=log, env_kwargs=env_kwargs)
+        source = negative_source(env, data_dir, train_steps, log=log, env_kwargs=env_kwargs, progress=progress)
         criterion = NEGATIVE_CRITERION.get(env, {"crashed_only": True})
         what = "crashed episodes only" if criterion.get("crashed_only") else f"episodes with {criterion}"
         log(f"collecting {pairs:,} negative pairs ({what}) from {source.name}")
-        demos = collect(env, str(source), pairs, "negative", seed=seed, num_envs=8, env_kwargs=env_kwargs,
-                        **criterion)
+        with console_progress(pairs, "negative pairs", not progress, key="pairs", unit="pairs") as bar:
+            demos = collect(env, str(source), pairs, "negative", seed=seed, num_envs=8, env_kwargs=env_kwargs,
+                            progress=pairs_sink(bar), **criterion)
         save_demonstrations(demos, path)
     return path
 

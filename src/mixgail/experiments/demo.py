@@ -30,8 +30,8 @@ MEASURED_S = {"default": 69, "quick": 42}
 README and ``mixgail demo --help`` state the same figures (tests/experiments/test_demo.py)."""
 
 
-def run_demo(out: str | Path, quick: bool = False, workers: int | None = None) -> Path:
-    """Run the demo into ``out``; returns the path of table.md."""
+def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, show_progress: bool = True) -> Path:
+    """Run the demo into ``out``; returns the path of table.md (``show_progress``: bars on stderr)."""
     from mixgail.envs.render import record_policy_gif
     from mixgail.nets.policy import Policy
 
@@ -39,7 +39,7 @@ def run_demo(out: str | Path, quick: bool = False, workers: int | None = None) -
     out = Path(out)
     settings = SETTINGS["quick" if quick else "default"]
     preset = make_preset("table3", ENV, settings["steps"])
-    report, _ = run_experiment(preset, settings["seeds"], out, workers=workers)
+    report, _ = run_experiment(preset, settings["seeds"], out, workers=workers, show_progress=show_progress)
     print()
     print(render_markdown(report))
     for method in preset.methods:

@@ -21,23 +21,27 @@ from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
 from mixgail.trainers.config import AdversarialConfig
 
 
-def prepare_data(preset: Preset, out: Path, log: Callable[[str], None] = print) -> dict[tuple[str, int], Path]:
-    """Make (or reuse) every dataset the preset's methods need; {(label, pairs): path}."""
+def prepare_data(
+    preset: Preset, out: Path, log: Callable[[str], None] = print, progress: bool = False
+) -> dict[tuple[str, int], Path]:
+    """Make (or reuse) every dataset the preset's methods need; {(label, pairs): path}.
+    ``progress``: a progress bar (or lines) on stderr for each collection and PPO run."""
     data_dir = out / "data"
     data_dir.mkdir(parents=True, exist_ok=True)
     paths: dict[tuple[str, int], Path] = {}
-    source = expert_source(preset.env, data_dir, log=log, env_kwargs=preset.env_kwargs)
+    source = expert_source(preset.env, data_dir, log=log, env_kwargs=preset.env_kwargs, progress=progress)
     for method in preset.methods:
         key = ("expert", method.expert_pairs)
         if key not in paths:
             paths[key] = expert_dataset(preset.env, method.expert_pairs, data_dir, policy=source, log=log,
-                                        env_kwargs=preset.env_kwargs)
+                                        env_kwargs=preset.env_kwargs, progress=progress)
         if method.negative_pairs:
             key = ("negative", method.negative_pairs)
             if key not in paths:
                 steps = NEGATIVE_TRAIN_STEPS.get(preset.env, 100_000)
                 paths[key] = negative_dataset(
-                    preset.env, method.negative_pairs, data_dir, steps, log=log, env_kwargs=preset.env_kwargs
+                    preset.env, method.negative_pairs, data_dir, steps, log=log, env_kwargs=preset.env_kwargs,
+                    progress=progress,
                 )
     for path in sorted(set(paths.values())):
         log("  " + describe(path))
@@ -82,7 +86,7 @@ def run_experiment(
         raise MixgailError(f"seeds must be > 0, got {seeds}")
     out.mkdir(parents=True, exist_ok=True)
     log(preset.title)
-    data = prepare_data(preset, out, log)
+    data = prepare_data(preset, out, log, progress=show_progress)
     specs = make_specs(preset, seeds, out, data, overrides)
     log(f"{len(specs)} runs ({len(preset.methods)} methods x {seeds} seeds, {preset.steps:,} env steps each) "
         f"on the {backend} backend")
