@@ -440,3 +440,48 @@ def test_cli_doctor_passes():
     from mixgail.cli import main
 
     assert main(["torcs", "doctor", "--no-launch"]) == 0
+
+
+def test_render_modes_other_than_rgb_array_are_refused():
+    with pytest.raises(MixgailError, match="renders only render_mode='rgb_array'"):
+        _env(render_mode="human")
+
+
+@needs_torcs
+def test_rgb_array_top_view_from_the_track_dump_and_the_reported_pose():
+    """issue 14: Torcs-v0 renders like the built-in envs; the car is drawn where TORCS says."""
+    from mixgail.envs.render import CAR_COLOUR
+
+    env = gym.make("mixgail/Torcs-v0", render_mode="rgb_array")
+    try:
+        inner = env.unwrapped
+        dump_dir = inner._render_dir
+        _, info = env.reset(seed=0)
+        for _ in range(100):
+            _, _, te, tr, info = env.step(np.array([0.0, 1.0, 0.0], dtype=np.float32))
+        frame = env.render()
+        assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
+        red = np.argwhere((np.abs(frame.astype(int) - CAR_COLOUR).sum(-1) < 30))
+        assert len(red) > 0
+        # The red pixels sit where the shared renderer's view puts the reported (x, y).
+        from mixgail.envs.render import _View
+
+        px = _View(inner._view.track, (480, 480), None)(np.array([info["x"], info["y"]]))
+        assert np.abs(red.mean(0)[::-1] - px).max() < 8, (red.mean(0), px)
+    finally:
+        env.close()
+    assert dump_dir is not None and not os.path.exists(dump_dir)  # the temporary dump is gone
+
+
+@needs_torcs
+def test_cli_render_torcs(tmp_path, capsys):
+    from PIL import Image
+
+    from mixgail.cli import main
+
+    assert main(["render", "--env", "Torcs-v0", "--out", str(tmp_path / "t.gif"), "--max-steps", "50",
+                 "--every", "10"]) == 0
+    line = capsys.readouterr().out
+    assert line.startswith(f"wrote {tmp_path / 't.gif'} (6 frames): mixgail/Torcs-v0, 50 steps") and "curvature" not in line
+    with Image.open(tmp_path / "t.gif") as im:
+        assert im.n_frames == 6

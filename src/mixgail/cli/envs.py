@@ -43,7 +43,7 @@ def render(
             title=title,
         )
     info = ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
-                     for k, v in rec.final_info.items())
+                     for k, v in rec.final_info.items() if isinstance(v, str) or not hasattr(v, "__len__"))  # scalars
     ending = "terminated" if rec.terminated else ("truncated" if rec.truncated else "stopped")
     typer.echo(f"wrote {rec.path} ({rec.frames} frames): {rec.env_id}, {rec.steps} steps, "
                f"{ending}, return {rec.episode_return:.3f}" + (f", {info}" if info else ""))

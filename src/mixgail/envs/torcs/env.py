@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -13,6 +14,7 @@ from mixgail.envs.torcs import protocol as P
 from mixgail.envs.torcs.config import TorcsConfig
 from mixgail.envs.torcs.install import find_torcs, installed_cars, installed_tracks
 from mixgail.envs.torcs.placement import place_single_env
+from mixgail.envs.torcs.render import TorcsTopView
 from mixgail.envs.torcs.worker import TorcsWorker
 from mixgail.errors import MixgailError
 
@@ -139,25 +141,36 @@ class TorcsEnv(gym.Env):
     ``spin_us`` (the robot polls this long for the next command before it blocks: 0, best
     when TORCS and the controller share a CPU; see ``TorcsProcess``).
 
+    ## Rendering
+    ``render_mode="rgb_array"``: a 480 x 480 top view of the whole circuit, drawn from the
+    robot's segment dump and the reported pose (:mod:`mixgail.envs.torcs.render`).
+
     ## Version History
     * v0: initial version.
     """
 
-    metadata = {"render_modes": [], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, render_mode: str | None = None, max_episode_steps: int | None = None,
                  cpu: int | None = None, launch_timeout: float = 10.0,
                  step_timeout: float = 30.0, controller_timeout: float = 3600.0,
                  track_dump: str | None = None, spin_us: float = 0.0, placement: bool = True,
                  **config: Any):
-        if render_mode is not None:
-            raise MixgailError("Torcs-v0 runs TORCS without graphics: render_mode must be None")
+        if render_mode not in (None, "rgb_array"):
+            raise MixgailError(f"Torcs-v0 renders only render_mode='rgb_array' (a top view drawn from the track "
+                               f"and the car's pose; TORCS itself runs without graphics), got {render_mode!r}")
         if max_episode_steps is not None and (not isinstance(max_episode_steps, int)
                                               or max_episode_steps < 1):
             raise MixgailError(f"max_episode_steps must be an int >= 1 or None, got "
                                f"{max_episode_steps!r}")
         self.config, category = make_config(config)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._render_dir: str | None = None
+        if render_mode == "rgb_array" and track_dump is None:  # the top view needs the track's segments
+            import tempfile
+
+            self._render_dir = tempfile.mkdtemp(prefix="mixgail-torcs-view-")
+            track_dump = os.path.join(self._render_dir, "track.txt")
         self.max_episode_steps = max_episode_steps
         self.observation_space = observation_space()
         self.action_space = action_space()
@@ -173,9 +186,14 @@ class TorcsEnv(gym.Env):
         except BaseException:
             if self._controller_pin is not None:
                 self._controller_pin.release()
+            if self._render_dir is not None:
+                import shutil
+
+                shutil.rmtree(self._render_dir, ignore_errors=True)
             raise
         self._steps = 0
         self._started = False
+        self._view = TorcsTopView(track_dump, self.config.track) if render_mode == "rgb_array" else None
 
     @property
     def hello(self) -> P.Hello | None:
@@ -188,7 +206,10 @@ class TorcsEnv(gym.Env):
         r = self.worker.reset(self.np_random)
         self._steps = 0
         self._started = True
-        return r.obs.copy(), self.worker.info()
+        info = self.worker.info()
+        if self._view is not None:
+            self._view.reset(info)
+        return r.obs.copy(), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._started:
@@ -202,10 +223,27 @@ class TorcsEnv(gym.Env):
             and self._steps >= self.max_episode_steps)
         if r.failed:
             self._started = False  # the process is gone: only reset() goes on
-        return r.obs.copy(), self.worker.reward, terminated, truncated, self.worker.info()
+        info = self.worker.info()
+        if self._view is not None:
+            self._view.step(info)
+        return r.obs.copy(), self.worker.reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: the top view (:mod:`mixgail.envs.torcs.render`) after the last reset or
+        step; None without a render mode."""
+        if self._view is None:
+            return None
+        if not self._view.ready:
+            raise RuntimeError("Torcs-v0: call reset() before render()")
+        return self._view.frame()
 
     def close(self) -> None:
         self.worker.close()
+        if self._render_dir is not None:
+            import shutil
+
+            shutil.rmtree(self._render_dir, ignore_errors=True)
+            self._render_dir = None
         if self._controller_pin is not None:
             self._controller_pin.release()
             self._controller_pin = None

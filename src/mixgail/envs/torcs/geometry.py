@@ -44,9 +44,14 @@ class TrackGeometry:
 
     def centre_line(self, spacing: float = 1.0) -> np.ndarray:
         """(M, 2) points of the centre line every ``spacing`` m (for plots and crossing tests)."""
-        pts = []
+        return self.centre_samples(spacing)[0]
+
+    def centre_samples(self, spacing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """The centre line every ``spacing`` m, (M, 2), and the track width there, (M,) m."""
+        pts, widths = [], []
         for row in self.table[np.argsort(self.table[:, _C["lgfromstart"]])]:
             n = max(int(math.ceil(row[_C["length"]] / spacing)), 1)
+            widths.extend([row[_C["width"]]] * n)
             for k in range(n):
                 u = k / n
                 if int(row[_C["type"]]) == TR_STR:
@@ -58,7 +63,7 @@ class TrackGeometry:
                     r = 0.5 * (row[_C["r_in"]] + row[_C["r_out"]])
                     ang = row[_C["cs"]] + row[_C["sigma"]] * u * row[_C["arc"]]
                     pts.append((row[_C["cx"]] + r * math.cos(ang), row[_C["cy"]] + r * math.sin(ang)))
-        return np.asarray(pts)
+        return np.asarray(pts), np.asarray(widths, dtype=np.float64)
 
     def crosses_itself(self, spacing: float = 2.0) -> bool:
         """Whether the centre line crosses itself (a bridge over its own road)."""
