@@ -62,3 +62,35 @@ def test_ctrl_c_says_where_the_run_stopped_and_how_to_resume(tmp_path: Path) -> 
     assert last.endswith(": rerun the same command with --resume"), err
     checkpoint = int(last.split("checkpoint is at ")[1].split(":")[0].replace(",", ""))
     assert checkpoint > 0 and checkpoint % 512 == 0
+
+
+def test_ctrl_c_on_train_says_where_it_stopped_and_resume_continues(tmp_path: Path, pendulum_expert, capsys) -> None:
+    from mixgail.data.demonstrations import save_demonstrations
+
+    expert = save_demonstrations(pendulum_expert, tmp_path / "expert")
+    out = tmp_path / "run"
+    args = ["train", "--algo", "gail", "--env", "Pendulum-v1", "--expert", str(expert), "--seed", "0",
+            "--out", str(out), "--num-envs", "2", "--rollout-steps", "64", "--checkpoint-every", "2",
+            "--eval-every", "1000000000", "--eval-episodes", "1"]  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mixgail", *args, "--steps", "100000000"], start_new_session=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": SRC},
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "checkpoint.pt").exists() or len((out / "progress.csv").read_text().splitlines()) < 6:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("interrupted at ") and last.endswith(": rerun the same command with --resume"), err
+    saved = int(last.split("checkpoint is at ")[1].split(":")[0].replace(",", ""))
+    assert saved > 0 and saved % 256 == 0  # every 2 iterations of 128 env steps
+    # --steps at or below the checkpoint: nothing to do, said in one line.
+    assert main([*args, "--steps", str(saved), "--resume"]) == 0
+    assert capsys.readouterr().out.strip() == f"nothing to do: {out} has {saved:,} env steps, --steps {saved:,}"
