@@ -9,8 +9,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 from mixgail.cli import main
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
@@ -20,6 +18,27 @@ def expert_args(out: Path, steps: int, *extra: str) -> list[str]:
     return ["expert", "--env", "Pendulum-v1", "--steps", str(steps), "--out", str(out), "--num-envs", "2",
             "--rollout-steps", "128", "--eval-every", "0", "--eval-episodes", "1",
             "--checkpoint-every", "512", *extra]  # fmt: skip
+
+
+def interrupt_after_a_checkpoint(args: list[str], checkpoint: Path) -> tuple[int, str]:
+    """Run ``mixgail ARGS`` in its own process group, send it SIGINT (what Ctrl-C does) once
+    ``checkpoint`` exists and a few rows are logged; (exit status, stderr)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mixgail", *args], start_new_session=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": SRC},
+    )
+    progress = checkpoint.parent / "progress.csv"
+    try:
+        deadline = time.monotonic() + 60
+        while not checkpoint.exists() or len(progress.read_text().splitlines()) < 6:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err
 
 
 def test_expert_prints_progress_lines_off_a_terminal_and_quiet_turns_them_off(tmp_path: Path, capsys) -> None:
@@ -42,21 +61,8 @@ def test_resume_with_steps_already_done_says_so(tmp_path: Path, capsys) -> None:
 
 def test_ctrl_c_says_where_the_run_stopped_and_how_to_resume(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mixgail", *expert_args(out, 10_000_000)], start_new_session=True,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": SRC},
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while not (out / "state.pt").exists() or len((out / "progress.csv").read_text().splitlines()) < 6:
-            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-            time.sleep(0.1)
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    code, err = interrupt_after_a_checkpoint(expert_args(out, 10_000_000), out / "state.pt")
+    assert code == 130, err
     last = err.strip().splitlines()[-1]
     assert last.startswith("interrupted at ") and " env steps; the last checkpoint is at " in last, err
     assert last.endswith(": rerun the same command with --resume"), err
@@ -72,21 +78,8 @@ def test_ctrl_c_on_train_says_where_it_stopped_and_resume_continues(tmp_path: Pa
     args = ["train", "--algo", "gail", "--env", "Pendulum-v1", "--expert", str(expert), "--seed", "0",
             "--out", str(out), "--num-envs", "2", "--rollout-steps", "64", "--checkpoint-every", "2",
             "--eval-every", "1000000000", "--eval-episodes", "1"]  # fmt: skip
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mixgail", *args, "--steps", "100000000"], start_new_session=True,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": SRC},
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while not (out / "checkpoint.pt").exists() or len((out / "progress.csv").read_text().splitlines()) < 6:
-            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-            time.sleep(0.1)
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    code, err = interrupt_after_a_checkpoint([*args, "--steps", "100000000"], out / "checkpoint.pt")
+    assert code == 130, err
     last = err.strip().splitlines()[-1]
     assert last.startswith("interrupted at ") and last.endswith(": rerun the same command with --resume"), err
     saved = int(last.split("checkpoint is at ")[1].split(":")[0].replace(",", ""))
