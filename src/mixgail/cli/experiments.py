@@ -12,7 +12,7 @@ from mixgail.cli.console import quiet_option
 
 @app.command()
 def demo(
-    quick: bool = typer.Option(False, "--quick", help="A smaller run (42 s instead of 69 s on a 2-core machine)."),
+    quick: bool = typer.Option(False, "--quick", help="A smaller run (33 s instead of 89 s on a 2-core machine)."),
     out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory (reused: finished parts are skipped)."),
     workers: int = typer.Option(0, "--workers", help="Parallel runs (default: one per core)."),
     quiet: bool = quiet_option(),

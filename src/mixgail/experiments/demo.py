@@ -25,7 +25,7 @@ SETTINGS = {
 }
 """Sized to finish in a few minutes on 2 cores (see MEASURED_S)."""
 
-MEASURED_S = {"default": 69, "quick": 42}
+MEASURED_S = {"default": 89, "quick": 33}
 """Wall time of ``mixgail demo`` (and ``--quick``) measured on the project's 2-core machine; the
 README and ``mixgail demo --help`` state the same figures (tests/experiments/test_demo.py)."""
 
