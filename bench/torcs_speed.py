@@ -139,16 +139,21 @@ def env_rates(steps: int) -> dict[str, float]:
     env = gym.make("mixgail/Torcs-v0", track=TRACK, cpu=0)
     try:
         for name, e in (("env_unwrapped", env.unwrapped), ("env_wrapped", env)):
-            obs, _ = e.reset(seed=0)
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                obs, r, te, tr, _ = e.step(np.asarray(_simple_driver(obs), dtype=np.float32))
-                if te or tr:
-                    obs, _ = e.reset()
-            out[name] = steps / (time.perf_counter() - t0)
+            out[name] = _env_rate(e, steps)
     finally:
         env.close()
     return out
+
+
+def _env_rate(env: Any, steps: int) -> float:
+    """Steps/s of ``env`` driven by the simple driver (episodes reset when they end)."""
+    obs, _ = env.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        obs, r, te, tr, _ = env.step(np.asarray(_simple_driver(obs), dtype=np.float32))
+        if te or tr:
+            obs, _ = env.reset()
+    return steps / (time.perf_counter() - t0)
 
 
 def _plain_make_child(args: tuple[int, bool, Any]) -> None:
@@ -160,13 +165,7 @@ def _plain_make_child(args: tuple[int, bool, Any]) -> None:
     os.sched_setaffinity(0, ALL_CPUS)  # a fresh user process: no pinning by the bench
     env = gym.make("mixgail/Torcs-v0", track=TRACK, placement=placement)
     try:
-        obs, _ = env.reset(seed=0)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            obs, r, te, tr, _ = env.step(np.asarray(_simple_driver(obs), dtype=np.float32))
-            if te or tr:
-                obs, _ = env.reset()
-        queue.put(steps / (time.perf_counter() - t0))
+        queue.put(_env_rate(env, steps))
     finally:
         env.close()
 

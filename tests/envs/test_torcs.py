@@ -25,22 +25,13 @@ from gymnasium.utils.env_checker import check_env
 import mixgail  # noqa: F401  (registers the envs)
 from mixgail.envs.torcs import protocol as P
 from mixgail.envs.torcs.config import TorcsConfig
+from mixgail.envs.torcs.install import unavailable_reason
 from mixgail.errors import MixgailError
 
 ID = "mixgail/Torcs-v0"
 
 
-def _torcs_reason() -> str | None:
-    from mixgail.envs.torcs.install import find_torcs
-
-    try:
-        find_torcs()
-    except MixgailError as exc:
-        return str(exc)
-    return None
-
-
-_REASON = _torcs_reason()
+_REASON = unavailable_reason()
 needs_torcs = pytest.mark.skipif(_REASON is not None, reason=f"TORCS unavailable: {_REASON}")
 
 

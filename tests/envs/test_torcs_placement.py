@@ -7,20 +7,11 @@ import os
 import pytest
 
 from mixgail.envs.torcs import placement
+from mixgail.envs.torcs.install import unavailable_reason
 from mixgail.errors import MixgailError
 
 
-def _torcs_reason() -> str | None:
-    from mixgail.envs.torcs.install import find_torcs
-
-    try:
-        find_torcs()
-    except MixgailError as exc:
-        return str(exc)
-    return None
-
-
-needs_torcs = pytest.mark.skipif((reason := _torcs_reason()) is not None, reason=f"TORCS unavailable: {reason}")
+needs_torcs = pytest.mark.skipif((reason := unavailable_reason()) is not None, reason=f"TORCS unavailable: {reason}")
 
 
 def test_cpus_the_process_may_not_use_are_refused():

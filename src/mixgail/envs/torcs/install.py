@@ -101,6 +101,15 @@ def missing_runtime_message() -> str:
             + " (then: mixgail torcs install)")
 
 
+def unavailable_reason() -> str | None:
+    """Why TORCS cannot run here (the one-line message of :func:`find_torcs`), or None."""
+    try:
+        find_torcs()
+    except MixgailError as exc:
+        return str(exc)
+    return None
+
+
 def find_torcs() -> TorcsPaths:
     """The installed TORCS and the built robot.
 
