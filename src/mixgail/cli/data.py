@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
@@ -10,6 +11,9 @@ import typer
 from mixgail.cli.app import app
 from mixgail.cli.console import console_progress, pairs_sink, quiet_option
 from mixgail.errors import MixgailError
+
+if TYPE_CHECKING:
+    from mixgail.data.score_reference import ScoreReference
 
 datasets_app = typer.Typer(
     name="datasets", help="Inspect and export demonstration datasets.", no_args_is_help=True
@@ -77,7 +81,7 @@ def collect(
         typer.echo(_reference_line(demos.score_reference))
 
 
-def _reference_line(ref) -> str:  # noqa: ANN001
+def _reference_line(ref: ScoreReference) -> str:
     warning = "" if ref.usable else " (warning: the expert does not beat a random policy; runs will refuse this data)"
     return (
         f"score reference on the {ref.episodes} evaluation episodes: expert {ref.expert_return:.4g} "

@@ -251,7 +251,7 @@ class AdversarialTrainer:
         policy_actions = _t(self.policy.to_actor(flat.env_actions)).clamp(-1, 1)
 
         stats = batch.episode_stats()
-        terminated = torch.as_tensor(flat.terminated)
+        terminated = torch.as_tensor(flat.terminated) if cfg.absorbing else None  # DAC only
         stats.update(self.update_discriminator(obs, policy_actions, terminated))  # line 3: D_i -> D_{i+1}
         clock.lap("discriminator")
         stats.update(self.add_rewards(batch, obs, policy_actions))  # eq. 10, with D_{i+1}
