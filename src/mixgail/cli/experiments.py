@@ -36,6 +36,7 @@ def experiment(
     address: str = typer.Option("", "--address", help="Ray cluster address (default: a local Ray instance)."),
     workers: int = typer.Option(0, "--workers", help="Local pool size (default: one per core)."),
     out: Path = typer.Option(..., "--out", help="Experiment directory (rerun to skip finished runs and resume)."),
+    force: bool = typer.Option(False, "--force", help="Delete and rerun the runs in --out made with other settings (refused without it)."),
     quiet: bool = quiet_option(),
 ) -> None:
     """Run one of the paper's tables as a sweep and write its report."""
@@ -57,7 +58,7 @@ def experiment(
     chosen = make_preset(preset, resolve_env_id(env), steps or None)
     with claim_output(out, "directory"):
         result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None,
-                                      workers=workers or None, show_progress=not quiet)  # fmt: skip
+                                      workers=workers or None, show_progress=not quiet, force=force)  # fmt: skip
     typer.echo(render_markdown(result))
     failed = sum(r.status == "failed" for r in runs)
     if failed:

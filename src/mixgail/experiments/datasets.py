@@ -32,10 +32,15 @@ from mixgail.progress import console_progress, pairs_sink
 Log = Callable[[str], None]
 
 
+def dataset_path(data_dir: Path, label: str, pairs: int) -> Path:
+    """Where an experiment keeps its ``label`` ("expert" / "negative") dataset of ``pairs`` pairs."""
+    return data_dir / f"{label}_{pairs}"
+
+
 def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, policy: str = "scripted",
                    log: Log = print, env_kwargs: dict | None = None, progress: bool = False) -> Path:
     """``data_dir/expert_<pairs>``: exactly ``pairs`` expert pairs (made if missing)."""
-    path = data_dir / f"expert_{pairs}"
+    path = dataset_path(data_dir, "expert", pairs)
     if not path.exists():
         log(f"collecting {pairs:,} expert pairs on {env} ({policy})")
         with console_progress(pairs, "expert pairs", not progress, key="pairs", unit="pairs") as bar:
@@ -134,7 +139,7 @@ def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, see
     """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from failing drives."""
     from mixgail.experiments.presets import NEGATIVE_CRITERION
 
-    path = data_dir / f"negative_{pairs}"
+    path = dataset_path(data_dir, "negative", pairs)
     if not path.exists():
         source = negative_source(env, data_dir, train_steps, log=log, env_kwargs=env_kwargs, progress=progress)
         criterion = NEGATIVE_CRITERION.get(env, {"crashed_only": True})

@@ -9,16 +9,21 @@ Layout of an experiment directory::
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import json
+import shutil
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from mixgail.errors import MixgailError
-from mixgail.experiments.datasets import describe, expert_dataset, expert_source, negative_dataset
+from mixgail.experiments.datasets import dataset_path, describe, expert_dataset, expert_source, negative_dataset
 from mixgail.experiments.presets import DEFAULT_TRAIN, NEGATIVE_TRAIN_STEPS, Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
 from mixgail.trainers.config import AdversarialConfig
+
+RECORDED_ONLY = ("eval_seeds", "score_reference")
+"""config.json keys that a run derives from its config and data, not settings of the preset."""
 
 
 def prepare_data(
@@ -69,6 +74,61 @@ def make_specs(
     return specs
 
 
+def changed_settings(spec: RunSpec) -> list[str]:
+    """The settings in which ``spec`` differs from the run already in its directory.
+
+    Compares the spec's config with the run's config.json key by key. A key the stored file
+    lacks counts as unchanged when the spec holds that field's default (the run predates the
+    field, whose default is the behaviour it ran with). Empty when the directory holds no
+    config.json yet, or an unreadable one (the run itself then reports it).
+    """
+    path = Path(spec.run_dir) / "config.json"
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    if not isinstance(stored, dict):
+        return []
+    expected = json.loads(json.dumps(AdversarialConfig.from_dict(dict(spec.config)).run_dict()))
+    defaults = json.loads(json.dumps(AdversarialConfig().to_dict()))
+    changed = []
+    for key in sorted(set(stored) | set(expected)):
+        if key in RECORDED_ONLY:
+            continue
+        if key not in stored:
+            if expected[key] != defaults.get(key):
+                changed.append(f"{key} (not set -> {expected[key]!r})")
+        elif key not in expected:
+            changed.append(f"{key} ({stored[key]!r} -> not used)")
+        elif stored[key] != expected[key]:
+            changed.append(f"{key} ({stored[key]!r} -> {expected[key]!r})")
+    return changed
+
+
+def check_existing_runs(specs: Sequence[RunSpec], force: bool = False,
+                        log: Callable[[str], None] = print) -> None:
+    """Refuse to continue or skip runs made with other settings than ``specs``; with ``force``,
+    delete those runs so that they start again (nothing else is touched).
+
+    Raises:
+        MixgailError: a run directory holds a run with other settings (and not ``force``);
+            the message names the run and the differing keys.
+    """
+    stale = [(spec, keys) for spec in specs if (keys := changed_settings(spec))]
+    if not stale:
+        return
+    if not force:
+        spec, keys = stale[0]
+        more = f" (and {len(stale) - 1} more runs)" if len(stale) > 1 else ""
+        raise MixgailError(
+            f"{spec.run_dir}{more} was made with other settings: {', '.join(keys)}; use another --out, "
+            f"or --force to delete those runs and start them again"
+        )
+    for spec, keys in stale:
+        log(f"--force: deleting {spec.run_dir} (made with other settings: {', '.join(keys)})")
+        shutil.rmtree(spec.run_dir)
+
+
 def run_experiment(
     preset: Preset,
     seeds: int,
@@ -79,13 +139,22 @@ def run_experiment(
     overrides: dict[str, Any] | None = None,
     show_progress: bool = True,
     log: Callable[[str], None] = print,
+    force: bool = False,
 ) -> tuple[Report, list[RunResult]]:
-    """Run a preset end to end and write its report into ``out``."""
+    """Run a preset end to end and write its report into ``out``.
+
+    Run again with the same arguments, it skips finished runs and resumes unfinished ones;
+    runs already in ``out`` that were made with other settings are refused
+    (:func:`check_existing_runs`), or with ``force`` deleted and started again."""
     out = Path(out)
     if seeds <= 0:
         raise MixgailError(f"seeds must be > 0, got {seeds}")
     out.mkdir(parents=True, exist_ok=True)
     log(preset.title)
+    # Checked before any data is made: a changed preset is refused at once.
+    planned = {(label, pairs): dataset_path(out / "data", label, pairs)
+               for m in preset.methods for label, pairs in (("expert", m.expert_pairs), ("negative", m.negative_pairs))}
+    check_existing_runs(make_specs(preset, seeds, out, planned, overrides), force=force, log=log)
     data = prepare_data(preset, out, log, progress=show_progress)
     specs = make_specs(preset, seeds, out, data, overrides)
     log(f"{len(specs)} runs ({len(preset.methods)} methods x {seeds} seeds, {preset.steps:,} env steps each) "
