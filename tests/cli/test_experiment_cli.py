@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from mixgail.cli import main
@@ -16,6 +18,14 @@ from mixgail.cli import main
         (["table1", "--seeds", "-2"], "--seeds must be > 0"),
         (["table1", "--backend", "slurm"], "unknown backend 'slurm'"),
         (["table1", "--steps", "-5"], "--steps must be > 0"),
+        (["table1", "--pairs", "1"], "--pairs must be >= 2"),
+        (["table1", "--set", "max_kl"], "--set takes KEY=VALUE, got 'max_kl'"),
+        (["table1", "--set", "maxkl=0.1"], "--set maxkl: unknown setting; known: absorbing, alpha"),
+        (["table1", "--set", "max_kl=abc"], "--set max_kl: expected float, got 'abc'"),
+        (["table1", "--set", "absorbing=1"], "--set absorbing: expected bool, got 1"),
+        (["table1", "--set", "max_kl=-1"], "max-kl must be > 0"),
+        (["table1", "--set", "seed=3"], "--set seed: set by --seeds, not by --set"),
+        (["table1", "--set", "eta_schedule=constant"], "--set eta_schedule: the preset's methods differ in it"),
     ],
 )
 def test_bad_experiment_input(args, message, tmp_path, capsys) -> None:
@@ -24,3 +34,22 @@ def test_bad_experiment_input(args, message, tmp_path, capsys) -> None:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and message in err[0]
     assert not out.exists()
+
+
+def test_pairs_and_settings_reach_every_run() -> None:
+    from mixgail.cli.experiments import parse_settings
+    from mixgail.experiments.presets import make_preset
+    from mixgail.experiments.runner import make_specs
+
+    preset = make_preset("table1", "mixgail/Torcs-v0", 4_000_000, pairs=48_798)
+    assert [(m.expert_pairs, m.negative_pairs) for m in preset.methods] == [(48_798, 0)] + [(24_588, 24_339)] * 3
+    table2 = make_preset("table2", "mixgail/Torcs-v0", pairs=48_798)
+    assert {m.expert_pairs + m.negative_pairs for m in table2.methods[1:]} == {48_927}
+    overrides = parse_settings(["cor_method=knn", "max_kl=0.02", "policy_hidden=[32, 32]"], preset)
+    assert overrides == {"cor_method": "knn", "max_kl": 0.02, "policy_hidden": (32, 32)}
+    data = {(label, n): f"data/{label}_{n}" for m in preset.methods
+            for label, n in (("expert", m.expert_pairs), ("negative", m.negative_pairs))}
+    specs = make_specs(preset, 2, Path("out"), data, overrides)
+    assert len(specs) == 8
+    assert all(s.config["cor_method"] == "knn" and s.config["max_kl"] == 0.02 for s in specs)
+    assert {s.config["eta_schedule"] for s in specs if s.config["algo"] == "mixgail"} == {"conditional", "constant"}

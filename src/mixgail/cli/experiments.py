@@ -36,6 +36,8 @@ def experiment(
     address: str = typer.Option("", "--address", help="Ray cluster address (default: a local Ray instance)."),
     workers: int = typer.Option(0, "--workers", help="Local pool size (default: one per core)."),
     out: Path = typer.Option(..., "--out", help="Experiment directory (rerun to skip finished runs and resume)."),
+    pairs: int = typer.Option(0, "--pairs", help="GAIL's expert pairs, the base every data size scales from (default: the env's; 48798 = the paper's TORCS sizes)."),
+    settings: list[str] = typer.Option([], "--set", help="KEY=VALUE: a training setting for every run (e.g. cor_method=knn, max_kl=0.02); repeatable."),
     force: bool = typer.Option(False, "--force", help="Delete and rerun the runs in --out made with other settings (refused without it)."),
     quiet: bool = quiet_option(),
 ) -> None:
@@ -54,15 +56,84 @@ def experiment(
         raise MixgailError(f"--steps must be > 0, got {steps}")
     if backend not in BACKENDS:
         raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    if pairs < 0 or pairs == 1:
+        raise MixgailError(f"--pairs must be >= 2, got {pairs}")
     check_output(out, "directory")  # reused, but never a file or a path under one
-    chosen = make_preset(preset, resolve_env_id(env), steps or None)
+    chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
+    overrides = parse_settings(settings, chosen)
     with claim_output(out, "directory"):
         result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None,
-                                      workers=workers or None, show_progress=not quiet, force=force)  # fmt: skip
+                                      workers=workers or None, show_progress=not quiet, force=force,
+                                      overrides=overrides)  # fmt: skip
     typer.echo(render_markdown(result))
     failed = sum(r.status == "failed" for r in runs)
     if failed:
         raise MixgailError(f"{failed} run(s) failed twice; see the messages above (the report covers the rest)")
+
+
+SET_BY_EXPERIMENT = {"label": "the preset", "algo": "the preset", "env": "--env", "steps": "--steps",
+                     "seed": "--seeds", "expert": "the preset's data", "negative": "the preset's data",
+                     "env_kwargs": "the preset"}
+"""Training settings that `mixgail experiment --set` may not override, and what sets them."""
+
+
+def parse_settings(items: list[str], preset) -> dict[str, object]:
+    """``--set KEY=VALUE`` items as config overrides; VALUE is read as JSON (``0.02``, ``true``,
+    ``[64, 64]``), else taken as a string (``knn``). Types are checked when the configs are built.
+
+    Raises:
+        MixgailError: not KEY=VALUE, an unknown key, or a key the experiment sets itself.
+    """
+    import dataclasses
+    import json
+
+    from mixgail.errors import MixgailError
+    from mixgail.trainers.config import AdversarialConfig
+
+    types = {f.name: str(f.type) for f in dataclasses.fields(AdversarialConfig)}
+    known = set(types)
+    per_method = {key for method in preset.methods for key in method.overrides}
+    overrides: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise MixgailError(f"--set takes KEY=VALUE, got {item!r}")
+        if key not in known:
+            raise MixgailError(f"--set {key}: unknown setting; known: {', '.join(sorted(known - set(SET_BY_EXPERIMENT)))}")
+        if key in SET_BY_EXPERIMENT:
+            raise MixgailError(f"--set {key}: set by {SET_BY_EXPERIMENT[key]}, not by --set")
+        if key in per_method:
+            raise MixgailError(f"--set {key}: the preset's methods differ in it, so one value for all would "
+                               f"erase the comparison")
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text
+        overrides[key] = _typed(key, value, types[key])
+    for method in preset.methods:  # every value checked now, before anything is made
+        AdversarialConfig(**{**method.overrides, "algo": method.algo, **overrides})
+    return overrides
+
+
+def _typed(key: str, value: object, annotation: str) -> object:
+    """``value`` as the config field's type (annotation text), or a one-line error."""
+    from mixgail.errors import MixgailError
+
+    def is_int(v: object) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    if annotation == "float" and (is_int(value) or isinstance(value, float)):
+        return float(value)
+    if annotation == "int" and is_int(value):
+        return value
+    if annotation == "bool" and isinstance(value, bool):
+        return value
+    if annotation.startswith("str") and isinstance(value, str):
+        return value
+    if annotation.startswith("tuple[int") and isinstance(value, list) and value and all(is_int(v) for v in value):
+        return tuple(value)
+    raise MixgailError(f"--set {key}: expected {annotation}, got {value!r}")
 
 
 @app.command()

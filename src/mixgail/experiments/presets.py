@@ -16,8 +16,10 @@ So Table III on RCCar-v0 uses exactly 4,510 vs 2,255 + 2,255, Table I on Racing-
 Why a quarter for the racing envs: 12,200 pairs are six full 100 s drives of Racing-v0, which
 cover its circuit many times over, and exact CoR costs |s_E| + |s_N| kernel evaluations per
 rollout state, so the TORCS-size sets (48,927 states) would make a MixGAIL iteration about
-four times slower than a GAIL one on this 2-core machine. Pass other sizes with your own
-preset (``make_preset(...)`` then ``dataclasses.replace``), or use the sub-linear CoR.
+four times slower than a GAIL one on this 2-core machine. ``pairs=`` (``mixgail experiment
+--pairs N``) sets the base instead: ``--pairs 48798`` gives Table I and II at the paper's own
+TORCS sizes (48,798 vs 24,588 + 24,339; Table II's ratios over 48,927), best with the sub-linear
+CoR (``--set cor_method=knn``).
 """
 
 from __future__ import annotations
@@ -91,8 +93,10 @@ def _scaled(count: int, scale: float) -> int:
     return max(1, int(round(count * scale)))
 
 
-def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[str, Any] | None = None) -> Preset:
-    """The methods of Table I, II or III for ``env`` (see the module docstring for sizes).
+def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[str, Any] | None = None,
+                pairs: int | None = None) -> Preset:
+    """The methods of Table I, II or III for ``env`` (see the module docstring for sizes;
+    ``pairs``: the base, GAIL's expert-pair count, instead of the env's).
 
     - table1: GAIL (2x the expert pairs) vs MixGAIL with conditional eta decay vs MixGAIL with
       constant eta vs gradient-affecting MixGAIL (half expert, half negative).
@@ -101,7 +105,9 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
     """
     if name not in PRESETS:
         raise MixgailError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}")
-    base = ENV_BASE_PAIRS.get(env, PAPER_RC_GAIL_PAIRS)
+    if pairs is not None and not (isinstance(pairs, int) and pairs >= 2):
+        raise MixgailError(f"pairs must be an int >= 2, got {pairs!r}")
+    base = pairs or ENV_BASE_PAIRS.get(env, PAPER_RC_GAIL_PAIRS)
     budget = int(steps) if steps is not None else DEFAULT_STEPS.get(env, 500_000)
     if budget <= 0:
         raise MixgailError(f"steps must be > 0, got {budget}")
