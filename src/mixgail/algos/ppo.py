@@ -1,5 +1,8 @@
 """Proximal policy optimisation (Schulman et al., 2017): clipped surrogate, minibatch epochs,
 KL early stop, (optionally clipped) value loss per critic head, entropy bonus, grad-norm clip.
+
+The expert trainer (trainers/rl.py) updates actor and critic jointly; the adversarial loop
+passes ``critic=None`` and fits its critics on its own (algos/policy_optimizer.py).
 """
 
 from __future__ import annotations
@@ -51,14 +54,14 @@ class PPOBatch:
     advantages: torch.Tensor
     """(N,) advantages, combined over reward terms."""
     returns: dict[str, torch.Tensor]
-    """{head: (N,)} value targets."""
+    """{head: (N,)} value targets ({} with no critic)."""
     old_values: dict[str, torch.Tensor] | None = None
     """{head: (N,)} values at collection time; required when ``value_clip`` is set."""
 
 
 def ppo_update(
     actor: GaussianActor,
-    critic: MultiHeadCritic,
+    critic: MultiHeadCritic | None,
     optimizer: torch.optim.Optimizer,
     batch: PPOBatch,
     config: PPOConfig,
@@ -67,7 +70,9 @@ def ppo_update(
     """Run the PPO epochs on one batch; updates ``actor`` and ``critic`` in place.
 
     ``optimizer`` must cover both modules' parameters (one joint loss per minibatch:
-    policy loss + value_coef * sum of head MSEs - entropy_coef * entropy).
+    policy loss + value_coef * sum of head MSEs - entropy_coef * entropy). With
+    ``critic=None`` the loss is the policy's alone (no value term, no ``critic/`` stats) and
+    ``optimizer`` covers the actor.
 
     Returns:
         ``policy/kl`` (approximate KL, mean over the minibatches run), ``policy/clip_frac``,
@@ -78,7 +83,7 @@ def ppo_update(
     """
     if config.value_clip is not None and batch.old_values is None:
         raise MixgailError("PPOConfig.value_clip needs PPOBatch.old_values")
-    heads = critic.heads
+    heads = critic.heads if critic is not None else ()
     n = batch.obs_norm.shape[0]
     mb = max(1, min(config.minibatch_size, n))
     params = [p for group in optimizer.param_groups for p in group["params"]]
@@ -119,7 +124,7 @@ def ppo_update(
             policy_loss = -torch.min(ratio * adv, clipped * adv).mean()
             entropy = dist.entropy().sum(-1).mean()
 
-            values = critic(obs[idx])
+            values = critic(obs[idx]) if critic is not None else {}
             value_loss = torch.zeros((), dtype=obs.dtype)
             for k in heads:
                 err = (values[k] - targets[k][idx]).square()
@@ -131,7 +136,10 @@ def ppo_update(
                 value_losses[k].append(float(head_loss.detach()))
                 value_loss = value_loss + head_loss
 
-            loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy
+            if critic is not None:
+                loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy
+            else:
+                loss = policy_loss - config.entropy_coef * entropy
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             grad_norms.append(float(torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm)))
