@@ -4,7 +4,7 @@ One iteration reads top to bottom like the paper's Algorithm 1, each step a smal
 
     rollout  ->  discriminator step (line 3)  ->  rewards (eq. 10: -log D, CoR)
              ->  advantages per critic head (GAE)  ->  A = A_D + eta * A_C
-             ->  TRPO step (line 4)  ->  critic fits (V_D, V_C; eq. 11)
+             ->  policy step (line 4: TRPO, or PPO)  ->  critic fits (V_D, V_C; eq. 11)
              ->  eta schedule (line 5; eqs. 12-13)  ->  log / evaluate / checkpoint
 
 The methods differ only in their reward terms and discriminator loss:
@@ -13,6 +13,9 @@ The methods differ only in their reward terms and discriminator loss:
 - ``mixgail``: terms (gail, cor), plain discriminator loss, CoR weighted by eta.
 - ``mixgail-gradient``: terms (gail,), the negative demonstrations enter the discriminator's
   loss with weight eta (eqs. 15-16).
+
+The policy step is the run's :class:`mixgail.algos.policy_optimizer.PolicyOptimizer`
+(``config.optimizer``: trpo, the paper's, or ppo); it sees the combined advantage only.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import torch
 from mixgail.algos.bc import bc_pretrain
 from mixgail.algos.critic_fit import fit_critic
 from mixgail.algos.eta import next_eta
-from mixgail.algos.trpo import TRPOConfig, trpo_step
+from mixgail.algos.policy_optimizer import TRPOOptimizer
 from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
@@ -56,6 +59,7 @@ from mixgail.rewards.gail import (
 from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
 from mixgail.trainers.common import combine_advantages, head_advantages, policy_inputs
 from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.optimizers import make_policy_optimizer
 from mixgail.trainers.scaling import score_reference_for_run
 
 CHECKPOINT_KIND = "adversarial-run"
@@ -159,10 +163,9 @@ class AdversarialTrainer:
         demo_states = expert.states if self.negative is None else np.concatenate([expert.states, self.negative.states])
         self.disc.set_state_stats(_t(demo_states.mean(0)), _t(demo_states.std(0)))
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr)
-        self.trpo = TRPOConfig(
-            max_kl=config.max_kl, damping=config.damping, entropy_coef=config.entropy_coef,
-            fisher_fraction=config.fisher_fraction,
-        )
+        self.policy_optimizer = make_policy_optimizer(config, self.policy.actor)
+        # The TRPO settings under their earlier name (None with another optimiser).
+        self.trpo = self.policy_optimizer.config if isinstance(self.policy_optimizer, TRPOOptimizer) else None
 
         # Demonstrations in the forms the loop consumes.
         self.expert_obs = _t(expert.obs)
@@ -258,15 +261,15 @@ class AdversarialTrainer:
         clock.lap("rewards")
 
         # Advantages per critic head (V_D and V_C each with its own GAE; eq. 11), combined
-        # A = A_D + eta * A_C (Algorithm 1 line 4) and normalised after combining (TRPO).
+        # A = A_D + eta * A_C (Algorithm 1 line 4), normalised by the policy optimiser.
         inputs = policy_inputs(self.policy, batch)
         advantages, returns, _ = head_advantages(
             self.critic, batch, inputs, batch.rewards, cfg.gamma, cfg.lam
         )
         combined = combine_advantages(advantages, self.term_weights)
         stats.update(
-            trpo_step(self.policy.actor, inputs.obs_norm, inputs.actions, _t(combined.reshape(-1)),
-                      inputs.old_log_probs, self.trpo)
+            self.policy_optimizer.step(inputs.obs_norm, inputs.actions, inputs.old_log_probs,
+                                       _t(combined.reshape(-1)))
         )
         clock.lap("policy")
         stats.update(
@@ -466,6 +469,7 @@ class AdversarialTrainer:
             "critic_opt": self.critic_opt.state_dict(),
             "disc": self.disc.state_dict(),
             "disc_opt": self.disc_opt.state_dict(),
+            "policy_optimizer": self.policy_optimizer.state_dict(),
             "eta": self.eta,
             "iteration": self.iteration,
             "env_steps": self.env_steps,
@@ -493,6 +497,8 @@ class AdversarialTrainer:
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.disc.load_state_dict(state["disc"])
         self.disc_opt.load_state_dict(state["disc_opt"])
+        # Checkpoints from before the optimiser interface hold none (TRPO keeps no state).
+        self.policy_optimizer.load_state_dict(state.get("policy_optimizer") or {})
         self.eta = float(state["eta"])
         self.iteration = int(state["iteration"])
         self.env_steps = int(state["env_steps"])

@@ -16,6 +16,7 @@ from mixgail.errors import MixgailError
 from mixgail.rewards.constraint import FORMS as COR_FORMS
 from mixgail.rewards.constraint import METHODS as COR_METHODS
 from mixgail.rewards.gail import REWARD_FORMS
+from mixgail.trainers.optimizers import OPTIMIZERS
 
 ALGOS = ("gail", "mixgail", "mixgail-gradient")
 _COR_FIELDS = ("alpha", "cor_form", "cor_method", "cor_offset")
@@ -26,6 +27,13 @@ UNUSED_FIELDS = {
 }
 """Fields a method does not read: left out of its run's config.json (issue 14: GAIL's listed
 eta0 and eta_schedule), kept in the checkpoint so that --resume compares whole configs."""
+
+UNUSED_OPTIMIZER_FIELDS = {
+    name: tuple(f for other, entry in OPTIMIZERS.items() if other != name for f in entry.fields)
+    for name in OPTIMIZERS
+}
+"""Fields a policy optimiser does not read (the other optimisers' settings): left out of its
+run's config.json like ``UNUSED_FIELDS``, and refused when changed from their defaults."""
 
 
 @dataclass
@@ -99,6 +107,9 @@ class AdversarialConfig:
     """Passes over the policy batch per iteration for the discriminator."""
     disc_minibatch: int = 512
     """Discriminator minibatch size (policy and expert halves of this size each)."""
+    optimizer: str = "trpo"
+    """Policy optimiser: trpo (the paper's) | ppo; the other's settings must stay at their
+    defaults."""
     max_kl: float = 0.01
     """TRPO KL bound delta."""
     damping: float = 0.1
@@ -107,7 +118,19 @@ class AdversarialConfig:
     """Fraction of the batch used for TRPO's Fisher-vector products (the gradient and the
     line search use all of it); 0.2 is the usual subsampling and 5x cheaper per CG step."""
     entropy_coef: float = 0.0
-    """Entropy bonus lambda."""
+    """Entropy bonus lambda (TRPO and PPO)."""
+    ppo_lr: float = 3e-4
+    """PPO: Adam learning rate of the actor (constant)."""
+    ppo_epochs: int = 10
+    """PPO: passes over the batch per policy step."""
+    ppo_minibatch: int = 256
+    """PPO: rows per gradient step."""
+    ppo_clip: float = 0.2
+    """PPO: clip the probability ratio to [1 - clip, 1 + clip]."""
+    ppo_target_kl: float = 0.05
+    """PPO: stop a policy step once a minibatch's approximate KL exceeds this (0: never)."""
+    ppo_max_grad_norm: float = 0.5
+    """PPO: clip the gradient norm of each step."""
     eval_every: int = 10_000
     """Evaluate on the true reward every this many env steps (never used for training)."""
     eval_episodes: int = 10
@@ -165,10 +188,30 @@ class AdversarialConfig:
                 raise MixgailError(f"{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
         if not (0 < self.gamma <= 1 and 0 <= self.lam <= 1):
             raise MixgailError("gamma must be in (0, 1] and lam in [0, 1]")
-        if not (self.max_kl > 0 and self.damping >= 0):
-            raise MixgailError("max-kl must be > 0 and damping >= 0")
-        if not (0 < self.fisher_fraction <= 1):
+        self._validate_optimizer()
+
+    def _validate_optimizer(self) -> None:
+        """The optimiser's name, every optimiser's settings (types and ranges), and the other
+        optimisers' settings left at their defaults."""
+        if not isinstance(self.optimizer, str) or self.optimizer not in OPTIMIZERS:
+            raise MixgailError(f"unknown optimizer {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+        for name, kind, low, inclusive in (
+            ("max_kl", float, 0.0, False), ("damping", float, 0.0, True), ("fisher_fraction", float, 0.0, False),
+            ("ppo_lr", float, 0.0, False), ("ppo_epochs", int, 1, True), ("ppo_minibatch", int, 1, True),
+            ("ppo_clip", float, 0.0, False), ("ppo_target_kl", float, 0.0, True),
+            ("ppo_max_grad_norm", float, 0.0, False),
+        ):  # fmt: skip
+            _check_number(name, getattr(self, name), kind, low, inclusive)
+        if self.fisher_fraction > 1:
             raise MixgailError(f"fisher-fraction must be in (0, 1], got {self.fisher_fraction}")
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name in UNUSED_OPTIMIZER_FIELDS[self.optimizer]:
+            if getattr(self, name) != defaults[name]:
+                owner = next(o for o, entry in OPTIMIZERS.items() if name in entry.fields)
+                raise MixgailError(
+                    f"{name.replace('_', '-')} is a {owner} setting; it does not apply to optimizer "
+                    f"{self.optimizer} (choose optimizer {owner}, or leave it at its default {defaults[name]!r})"
+                )
 
     @property
     def uses_negative(self) -> bool:
@@ -193,8 +236,8 @@ class AdversarialConfig:
 
     def run_dict(self) -> dict[str, Any]:
         """What the run's config.json records: :meth:`to_dict` without the fields the method
-        does not use (``UNUSED_FIELDS``)."""
-        unused = UNUSED_FIELDS.get(self.algo, ())
+        and the policy optimiser do not use (``UNUSED_FIELDS``, ``UNUSED_OPTIMIZER_FIELDS``)."""
+        unused = (*UNUSED_FIELDS.get(self.algo, ()), *UNUSED_OPTIMIZER_FIELDS.get(self.optimizer, ()))
         return {k: v for k, v in self.to_dict().items() if k not in unused}
 
     @classmethod
@@ -204,3 +247,14 @@ class AdversarialConfig:
         if unknown:
             raise MixgailError(f"unknown config fields: {', '.join(sorted(unknown))}")
         return cls(**d)
+
+
+def _check_number(name: str, value: object, kind: type, low: float, inclusive: bool) -> None:
+    """``value`` is a finite ``kind`` (an int passes as a float, a bool as neither) above
+    ``low`` (or equal to it when ``inclusive``); else a one-line :class:`MixgailError`."""
+    ok_type = isinstance(value, (int, float) if kind is float else int) and not isinstance(value, bool)
+    option = name.replace("_", "-")
+    if not ok_type or not math.isfinite(value):  # type: ignore[arg-type]
+        raise MixgailError(f"{option} must be a finite {'number' if kind is float else 'integer'}, got {value!r}")
+    if value < low or (value == low and not inclusive):  # type: ignore[operator]
+        raise MixgailError(f"{option} must be {'>=' if inclusive else '>'} {low:g}, got {value!r}")

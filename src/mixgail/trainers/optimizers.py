@@ -1,0 +1,58 @@
+"""The policy optimisers an adversarial run can use (``AdversarialConfig.optimizer``).
+
+One entry per optimiser: the :class:`AdversarialConfig` fields only it reads (a run of
+another optimiser refuses them when changed, and leaves them out of its config.json) and the
+factory that builds it from the config, bound to the actor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from mixgail.algos.policy_optimizer import PolicyOptimizer, PPOOptimizer, TRPOOptimizer
+from mixgail.algos.ppo import PPOConfig
+from mixgail.algos.trpo import TRPOConfig
+from mixgail.nets.actor import GaussianActor
+
+if TYPE_CHECKING:
+    from mixgail.trainers.config import AdversarialConfig
+
+
+@dataclass(frozen=True)
+class OptimizerEntry:
+    fields: tuple[str, ...]
+    """AdversarialConfig fields that only this optimiser reads."""
+    make: Callable[[AdversarialConfig, GaussianActor], PolicyOptimizer]
+    """Build the optimiser for a run, bound to its actor."""
+
+
+def _make_trpo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+    return TRPOOptimizer(actor, TRPOConfig(
+        max_kl=config.max_kl, damping=config.damping, entropy_coef=config.entropy_coef,
+        fisher_fraction=config.fisher_fraction,
+    ))  # fmt: skip
+
+
+def _make_ppo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+    ppo = PPOConfig(
+        clip_range=config.ppo_clip, epochs=config.ppo_epochs, minibatch_size=config.ppo_minibatch,
+        target_kl=config.ppo_target_kl if config.ppo_target_kl > 0 else None,
+        entropy_coef=config.entropy_coef, max_grad_norm=config.ppo_max_grad_norm,
+    )  # fmt: skip
+    # seed + 3: the discriminator and critic generators use seed + 1 and seed + 2.
+    return PPOOptimizer(actor, ppo, lr=config.ppo_lr, seed=config.seed + 3)
+
+
+OPTIMIZERS: dict[str, OptimizerEntry] = {
+    "trpo": OptimizerEntry(("max_kl", "damping", "fisher_fraction"), _make_trpo),
+    "ppo": OptimizerEntry(
+        ("ppo_lr", "ppo_epochs", "ppo_minibatch", "ppo_clip", "ppo_target_kl", "ppo_max_grad_norm"), _make_ppo
+    ),
+}
+
+
+def make_policy_optimizer(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+    """The run's policy optimiser (``config.optimizer``), bound to ``actor``."""
+    return OPTIMIZERS[config.optimizer].make(config, actor)
