@@ -199,6 +199,17 @@ def train(
     ),
     threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
     gamma: float | None = typer.Option(None, "--gamma", help="Discount of every reward term."),
+    optimizer: str | None = typer.Option(
+        None, "--optimizer", help="Policy optimiser: trpo (default, the paper's) | ppo."
+    ),
+    max_kl: float | None = typer.Option(None, "--max-kl", help="TRPO: KL bound delta (default 0.01)."),
+    ppo_lr: float | None = typer.Option(None, "--ppo-lr", help="PPO: Adam learning rate of the actor (default 3e-4)."),
+    ppo_epochs: int | None = typer.Option(None, "--ppo-epochs", help="PPO: passes over the batch per policy step (default 10)."),
+    ppo_minibatch: int | None = typer.Option(None, "--ppo-minibatch", help="PPO: rows per gradient step (default 256)."),
+    ppo_clip: float | None = typer.Option(None, "--ppo-clip", help="PPO: ratio clip range (default 0.2)."),
+    ppo_target_kl: float | None = typer.Option(
+        None, "--ppo-target-kl", help="PPO: stop a policy step above this approximate KL (default 0.05; 0: never)."
+    ),
     label: str | None = typer.Option(None, "--label", help="The method's name in `mixgail report` (default: the algo)."),
     quiet: bool = quiet_option(),
 ) -> None:
@@ -209,6 +220,8 @@ def train(
         "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
         "checkpoint_every": checkpoint_every,
         "torch_threads": threads, "label": label, "gamma": gamma,
+        "optimizer": optimizer, "max_kl": max_kl, "ppo_lr": ppo_lr, "ppo_epochs": ppo_epochs,
+        "ppo_minibatch": ppo_minibatch, "ppo_clip": ppo_clip, "ppo_target_kl": ppo_target_kl,
     }  # fmt: skip
     run_training(
         TrainOptions(
