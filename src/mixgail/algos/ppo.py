@@ -136,10 +136,8 @@ def ppo_update(
                 value_losses[k].append(float(head_loss.detach()))
                 value_loss = value_loss + head_loss
 
-            if critic is not None:
-                loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy
-            else:
-                loss = policy_loss - config.entropy_coef * entropy
+            # value_loss stays 0 without a critic (no heads): the policy loss alone.
+            loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             grad_norms.append(float(torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm)))
