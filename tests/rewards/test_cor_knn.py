@@ -1,4 +1,4 @@
-"""knn CoR (issue 7): agreement with exact, the tail correction, the saved index, auto."""
+"""knn CoR: agreement with exact, the tail correction, the error budget, the saved index, auto."""
 
 from __future__ import annotations
 
@@ -15,7 +15,14 @@ from mixgail.rewards.constraint import (
     ConstraintReward,
     resolve_method,
 )
-from mixgail.rewards.cor_knn import ClusterIndex, default_clusters, default_probe
+from mixgail.rewards.cor_knn import (
+    CALIBRATION_MARGIN,
+    ClusterIndex,
+    choose_probe,
+    default_clusters,
+    default_probe,
+    probe_candidates,
+)
 
 BOUND = 0.01
 """The documented max |CoR error| of knn against exact (docs/cor.md)."""
@@ -151,7 +158,10 @@ def test_empty_and_single_queries() -> None:
     "kwargs, message",
     [
         ({"method": "knn", "form": "pairwise"}, "kernel-ratio"),
-        ({"method": "knn", "knn_probe": 0}, "knn_probe"),
+        ({"method": "knn", "knn_probe": -1}, "knn_probe"),
+        ({"method": "knn", "knn_max_error": 0.0}, "knn_max_error"),
+        ({"method": "knn", "knn_max_error": 1.5}, "knn_max_error"),
+        ({"method": "knn", "knn_max_error": "0.01"}, "knn_max_error"),
         ({"method": "knn", "knn_clusters": 0}, "knn_clusters"),
     ],
 )
@@ -169,9 +179,94 @@ def test_saved_index_for_other_states_is_refused() -> None:
         ConstraintReward.from_state_dict(state)
 
 
-def test_sharper_kernels_probe_more_and_stay_within_the_bound() -> None:
+def test_sharper_kernels_stay_within_the_bound() -> None:
     expert, negative, queries = _data(5)
-    cor = ConstraintReward(expert, negative, alpha=10.0, method="knn")
-    assert cor.knn_probe == default_probe(10.0) > default_probe(1.0)
     exact = ConstraintReward(expert, negative, alpha=10.0)(queries)
-    assert np.abs(cor(queries) - exact).max() <= BOUND
+    fixed = ConstraintReward(expert, negative, alpha=10.0, method="knn", knn_max_error=None)
+    assert fixed.knn_probe == default_probe(10.0) > default_probe(1.0)  # without a budget
+    calibrated = ConstraintReward(expert, negative, alpha=10.0, method="knn")
+    assert calibrated.knn_probe >= default_probe(10.0)
+    for cor in (fixed, calibrated):
+        assert np.abs(cor(queries) - exact).max() <= BOUND
+
+
+# --------------------------------------------------------------------------- the error budget
+def _clustered(n: int, queries: int, dim: int = 8, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """bench/cor_scale.py's clustered sets, scaled down: Gaussian clusters of std 0.5 with
+    centres of std 3; expert and negative states from overlapping ranges of the clusters."""
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(size=(40, dim)) * 3.0
+
+    def draw(count: int, lo: int, hi: int) -> np.ndarray:
+        return centres[rng.integers(lo, hi, size=count)] + rng.normal(size=(count, dim)) * 0.5
+
+    return draw(n, 0, 26), draw(n, 14, 40), np.concatenate([draw(queries, 0, 26), draw(queries, 14, 40)])
+
+
+def _drives(laps: int, noise: float, dim: int, seed: int, steps: int = 200) -> np.ndarray:
+    """Driving-like states: ``laps`` drives round one closed track (a smooth loop embedded in
+    ``dim`` dimensions, fixed by the track seed 0), each off the racing line by its own slowly
+    varying deviation of scale ``noise``; consecutive states are close, as in rollouts."""
+    track = np.random.default_rng(0).normal(size=(3, 2, dim))
+    rng = np.random.default_rng(seed)
+    phase = np.linspace(0.0, 2.0 * np.pi, steps, endpoint=False)
+    harmonics = np.stack([np.cos(np.outer(phase, [1, 2, 3])), np.sin(np.outer(phase, [1, 2, 3]))], -1)
+    line = np.einsum("tkc,kcd->td", harmonics, track)  # (steps, dim)
+    drift = np.cumsum(rng.normal(size=(laps, steps, dim)), axis=1) / np.sqrt(steps)
+    return (line[None] + noise * (drift + rng.normal(size=(laps, 1, dim)))).reshape(-1, dim)
+
+
+def _driving(dim: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    expert, negative = _drives(20, 0.1, dim, 1), _drives(20, 0.6, dim, 2)
+    queries = np.concatenate([_drives(2, 0.1, dim, 3), _drives(2, 0.6, dim, 4)])
+    return expert, negative, queries
+
+
+@pytest.mark.parametrize("data", [_clustered(4000, 300), _driving()], ids=["clustered", "driving"])
+@pytest.mark.parametrize("budget", [0.01, 0.003])
+def test_calibrated_near_field_keeps_the_error_budget(data: tuple, budget: float) -> None:
+    expert, negative, queries = data
+    knn = ConstraintReward(expert, negative, method="knn", knn_max_error=budget)
+    assert knn.knn_calibration is not None and list(knn.knn_calibration)[-1] == knn.knn_probe
+    assert knn.knn_calibration[knn.knn_probe] <= CALIBRATION_MARGIN * budget
+    exact = ConstraintReward(expert, negative)(queries)
+    assert np.abs(knn(queries) - exact).max() <= budget
+
+
+def test_the_near_field_shrinks_as_the_budget_grows() -> None:
+    expert, negative, _ = _driving()
+    index = ConstraintReward(expert, negative, method="knn").state_dict()["knn_index"]
+    probes = [ConstraintReward(expert, negative, method="knn", knn_index=index, knn_max_error=budget).knn_probe
+              for budget in (0.001, 0.003, 0.01)]
+    assert probes[0] > probes[1] > probes[2]
+
+
+def test_choose_probe_takes_the_cheapest_within_target() -> None:
+    errors = {0: 0.2, 1: 0.05, 2: 0.004, 3: 0.001, 10: 0.0}
+    assert choose_probe(errors.__getitem__, list(errors), 0.005) == (2, {0: 0.2, 1: 0.05, 2: 0.004})
+    probe, tried = choose_probe(errors.__getitem__, list(errors), 1e-9)  # only exact qualifies
+    assert probe == 10 and len(tried) == len(errors)
+    assert probe_candidates(5) == [0, 1, 2, 3, 4, 5]
+    assert probe_candidates(100) == [0, 1, 2, 3, 4, 6, 8, 12, 16, 32, 64, 100]
+    assert probe_candidates(100, alpha=10.0)[0] == default_probe(10.0)  # sharp kernels: the floor
+    assert probe_candidates(4, alpha=50.0) == [4]
+
+
+def test_a_reloaded_index_keeps_its_near_field(monkeypatch: pytest.MonkeyPatch) -> None:
+    expert, negative, queries = _clustered(1000, 50)
+    cor = ConstraintReward(expert, negative, method="knn", knn_max_error=0.02)
+    state = cor.state_dict()
+
+    def no_calibration(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a reloaded CoR must not recalibrate")
+
+    monkeypatch.setattr(constraint.ConstraintReward, "_default_knn_probe", no_calibration)
+    again = ConstraintReward.from_state_dict(state)
+    assert (again.knn_probe, again.knn_max_error) == (cor.knn_probe, 0.02)
+    np.testing.assert_array_equal(again(queries), cor(queries))
+
+
+def test_without_a_budget_the_probe_is_the_fixed_default() -> None:
+    expert, negative, _ = _clustered(1000, 50)
+    cor = ConstraintReward(expert, negative, method="knn", knn_max_error=None)
+    assert cor.knn_probe == default_probe(1.0) and cor.knn_calibration is None

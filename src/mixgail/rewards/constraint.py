@@ -81,6 +81,9 @@ if TYPE_CHECKING:
 FORMS = ("kernel-ratio", "pairwise", "nearest")
 METHODS = ("exact", "knn", "auto")
 
+DEFAULT_KNN_MAX_ERROR = 0.01
+"""knn's default budget of max |CoR error| against exact (``knn_max_error``, docs/cor.md)."""
+
 AUTO_KNN_MIN_STATES = 100_000
 """``method="auto"`` uses knn above this many demonstration states (expert + negative).
 
@@ -427,8 +430,15 @@ class ConstraintReward:
         state_mean, state_std: ``(D,)`` standardisation to use instead of the union's
             statistics (e.g. to keep one standardisation across data sets).
         knn_clusters: knn: clusters per set (default :func:`mixgail.rewards.cor_knn.default_clusters`).
-        knn_probe: knn: clusters nearest each query whose states are summed exactly
-            (default :func:`mixgail.rewards.cor_knn.default_probe`: 2 up to alpha = 4).
+        knn_probe: knn: clusters nearest each query whose states are summed exactly (0: none,
+            the far field alone). Default: the smallest that keeps the error within
+            ``knn_max_error`` on calibration queries (:attr:`knn_calibration`); with
+            ``knn_max_error=None``, :func:`mixgail.rewards.cor_knn.default_probe` (2 up to
+            alpha = 4).
+        knn_max_error: knn: the budget of max |CoR error| against exact (0 < budget < 1) from
+            which the near field is chosen when ``knn_probe`` is not given
+            (:func:`mixgail.rewards.cor_knn.choose_probe`; docs/cor.md). A measured bound, not
+            a proof.
         knn_index: knn: a saved index (``state_dict()["knn_index"]``) to use instead of
             building one.
 
@@ -452,6 +462,7 @@ class ConstraintReward:
         knn_clusters: int | None = None,
         knn_probe: int | None = None,
         knn_index: dict[str, Any] | None = None,
+        knn_max_error: float | None = DEFAULT_KNN_MAX_ERROR,
     ) -> None:
         if not (isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha > 0):
             raise MixgailError(f"alpha must be a finite number > 0, got {alpha!r}")
@@ -493,18 +504,20 @@ class ConstraintReward:
                 torch.randint(len(self.negative), (n,), generator=gen),
             )
         self.seed = int(seed)
-        if knn_probe is None:
-            from mixgail.rewards.cor_knn import (
-                default_probe,  # lazy: cor_knn imports this module
-            )
-
-            knn_probe = default_probe(self.alpha)
-        if not (isinstance(knn_probe, (int, np.integer)) and knn_probe >= 1):
-            raise MixgailError(f"knn_probe must be an integer >= 1, got {knn_probe!r}")
-        self.knn_probe = int(knn_probe)
+        if knn_max_error is not None and not (isinstance(knn_max_error, (int, float)) and 0 < knn_max_error < 1):
+            raise MixgailError(f"knn_max_error must be a number in (0, 1) or None, got {knn_max_error!r}")
+        self.knn_max_error = None if knn_max_error is None else float(knn_max_error)
+        if knn_probe is not None and not (isinstance(knn_probe, (int, np.integer)) and knn_probe >= 0):
+            raise MixgailError(f"knn_probe must be an integer >= 0, got {knn_probe!r}")
+        self.knn_calibration: dict[int, float] | None = None
+        """knn with a calibrated near field: {probe: max |CoR error| on the calibration
+        queries} for every probe tried (the last one is :attr:`knn_probe`); else None."""
         self._knn: dict[str, ClusterIndex] | None = None
         if self.resolved_method == "knn":
             self._knn = self._build_knn(knn_clusters, knn_index)
+        if knn_probe is None:
+            knn_probe = self._default_knn_probe()
+        self.knn_probe = int(knn_probe)
 
     # ------------------------------------------------------------------ public API
     def __call__(self, states: ArrayLike) -> ArrayLike:
@@ -540,6 +553,7 @@ class ConstraintReward:
             "state_mean": self.mean,
             "state_std": self.std,
             "knn_probe": self.knn_probe,
+            "knn_max_error": self.knn_max_error,
         }
         if self._knn is not None:
             state["knn_index"] = {name: index.state_dict() for name, index in self._knn.items()}
@@ -559,6 +573,7 @@ class ConstraintReward:
             state_std=state.get("state_std"),
             knn_probe=state.get("knn_probe"),
             knn_index=state.get("knn_index"),
+            knn_max_error=state.get("knn_max_error", DEFAULT_KNN_MAX_ERROR),
         )
 
     # ------------------------------------------------------------------ internals
@@ -585,6 +600,38 @@ class ConstraintReward:
                 indexes[name] = ClusterIndex.build(points, num_clusters=clusters, seed=self.seed + offset)
         return indexes
 
+    def _default_knn_probe(self) -> int:
+        """The near field when none is given: calibrated against the budget (knn with a
+        ``knn_max_error``), else :func:`mixgail.rewards.cor_knn.default_probe`."""
+        from mixgail.rewards.cor_knn import (  # lazy: cor_knn imports this module
+            CALIBRATION_MARGIN,
+            CALIBRATION_QUERIES,
+            calibration_queries,
+            choose_probe,
+            default_probe,
+            probe_candidates,
+        )
+
+        if self._knn is None or self.knn_max_error is None:
+            return default_probe(self.alpha)
+        names = ("expert", "negative")
+        points = {name: self._demo(name).points.to(torch.float32).numpy() for name in names}
+        x = calibration_queries([(self._knn[name], points[name]) for name in names], CALIBRATION_QUERIES, self.seed)
+        xt = torch.from_numpy(x).to(self.dtype)
+        # The indexes hold each set's fused layout (in cluster order): exact sums run on it.
+        log_exact = [self._log_mean_kernel_exact(xt, self._demo(name), self._knn[name].layout) for name in names]
+        exact = torch.sigmoid(log_exact[0] - log_exact[1]).numpy()
+
+        def max_error_at(probe: int) -> float:
+            log_e, log_n = (self._knn[name].log_kernel_sums(x, self.alpha, probe) - math.log(len(self._demo(name)))
+                            for name in names)
+            return float(np.abs(1.0 / (1.0 + np.exp(log_n - log_e)) - exact).max())
+
+        clusters = max(index.num_clusters for index in self._knn.values())
+        probe, self.knn_calibration = choose_probe(max_error_at, probe_candidates(clusters, self.alpha),
+                                                   CALIBRATION_MARGIN * self.knn_max_error)
+        return probe
+
     def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
         if self.form == "kernel-ratio":
             log_e = self._log_mean_kernel(x, "expert")
@@ -605,8 +652,13 @@ class ConstraintReward:
         if self._knn is not None:
             log_sum = self._knn[name].log_kernel_sums(x.to(torch.float32).numpy(), self.alpha, self.knn_probe)
             return torch.from_numpy(log_sum) - math.log(len(demos))
+        return self._log_mean_kernel_exact(x, demos)
+
+    def _log_mean_kernel_exact(self, x: torch.Tensor, demos: _DemoSet, layout: FusedLayout | None = None) -> torch.Tensor:
+        """log mean_j K(x_i, y_j) over every state of ``demos``: (Q,) float64 (fused on
+        ``layout``, default the set's own, where the alpha and dtype allow)."""
         if self.dtype == torch.float32 and fused_twice_power(self.alpha) is not None:
-            sums = fused_kernel_sums(x.numpy(), demos.fused_layout(), self.alpha)
+            sums = fused_kernel_sums(x.numpy(), layout or demos.fused_layout(), self.alpha)
             out = torch.from_numpy(sums).log_() - math.log(len(demos))
             redo = torch.isnan(out)
             if redo.any():  # terms in float32's subnormal range: the tiled path, in log space

@@ -47,6 +47,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -77,6 +78,95 @@ def default_probe(alpha: float) -> int:
     if alpha <= 4.0:
         return 2
     return 8 if alpha <= 20.0 else 16
+
+
+CALIBRATION_QUERIES = 1024
+"""Sample queries on which the near field is chosen from the error budget (:func:`choose_probe`)."""
+CALIBRATION_MARGIN = 0.8
+"""The chosen near field keeps the calibration queries' max |CoR error| under this fraction of
+the budget: unseen queries (and more of them: the max grows with their number) have room
+left before they reach it (docs/cor.md, "Spending the error budget")."""
+OFF_DATA_SCALE = 3.0
+"""The off-data calibration queries reach this many standard deviations (per dimension) from
+the demonstrations (:func:`calibration_queries`)."""
+PROBE_STEPS = (0, 1, 2, 3, 4, 6, 8, 12, 16)
+"""Near fields (clusters summed exactly) tried first by calibration, smallest first."""
+
+
+def probe_candidates(num_clusters: int, alpha: float = 1.0) -> list[int]:
+    """Near fields calibration tries, smallest first: :data:`PROBE_STEPS`, then doubling,
+    ending with ``num_clusters`` (every cluster exact: no approximation left).
+
+    For sharp kernels (alpha > 4) none below :func:`default_probe`: their far field is
+    accurate only for clusters well away from the query, and calibration queries did not
+    find every place where a smaller near field fails (broad queries at alpha 10,
+    tests/rewards/test_cor_knn.py).
+    """
+    floor = 0 if alpha <= 4.0 else default_probe(alpha)
+    steps = [p for p in PROBE_STEPS if floor <= p < num_clusters] or [min(floor, num_clusters)]
+    while 0 < steps[-1] < num_clusters / 2:
+        steps.append(steps[-1] * 2)
+    return steps + [num_clusters] if steps[-1] < num_clusters else steps
+
+
+def choose_probe(max_error_at: Callable[[int], float], candidates: Sequence[int], target: float) -> tuple[int, dict[int, float]]:
+    """The smallest near field whose measured error is within ``target``.
+
+    Args:
+        max_error_at: probe -> max |CoR error| against exact on the calibration queries.
+        candidates: probes in increasing order (cost grows with the probe); the last one must
+            be exact (every cluster), so that some candidate always qualifies.
+        target: the error allowed on the calibration queries (budget x :data:`CALIBRATION_MARGIN`).
+
+    Returns:
+        (the chosen probe, {probe: measured error} for every candidate tried).
+    """
+    measured: dict[int, float] = {}
+    for probe in candidates:
+        measured[probe] = float(max_error_at(probe))
+        if measured[probe] <= target:
+            return probe, measured
+    return candidates[-1], measured
+
+
+def calibration_queries(sets: Sequence[tuple[ClusterIndex, np.ndarray]], num: int, seed: int) -> np.ndarray:
+    """Query states for calibrating the near field: ``(num, D)`` float32, standardised.
+
+    Policy states are unknown when the index is built; where they can be is known: on or next
+    to the demonstrations (a policy that imitates well; identical reset states), between the
+    two sets (one that does not yet) and off the data (an untrained one). So, in equal shares:
+    per set, points on the segment between a random state and another state of its own
+    cluster (a uniform fraction of the way, so some land next to or on a state); points on
+    segments between a state of one set and a state of the other; and states of either set
+    moved by normal noise of a uniform scale up to :data:`OFF_DATA_SCALE` standard deviations
+    of the data per dimension.
+
+    Args:
+        sets: ``(index, points (N, D))`` per demonstration set, the points those it indexes.
+        num: queries wanted.
+        seed: sampling seed.
+    """
+    rng = np.random.default_rng(seed)
+    share = num // (len(sets) + 2)
+    out = []
+    for index, points in sets:
+        pos = rng.integers(index.num_states, size=share)
+        cluster = np.searchsorted(index.offsets, pos, side="right") - 1
+        lo, size = index.offsets[cluster], np.diff(index.offsets)[cluster]
+        other = lo + (rng.random(share) * size).astype(np.int64)
+        out.append(_along(points[index.order[pos]], points[index.order[other]], rng))
+    union = np.concatenate([points for _, points in sets])
+    first, second = sets[0][1], sets[-1][1]
+    out.append(_along(first[rng.integers(len(first), size=share)], second[rng.integers(len(second), size=share)], rng))
+    rest = num - share * (len(sets) + 1)
+    scale = rng.uniform(0.0, OFF_DATA_SCALE, size=(rest, 1))
+    out.append(union[rng.integers(len(union), size=rest)] + scale * rng.normal(size=(rest, union.shape[1])))
+    return np.concatenate(out).astype(np.float32)
+
+
+def _along(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Points a uniform fraction of the way from each row of ``a`` to the same row of ``b``."""
+    return a + rng.random((len(a), 1)) * (b - a)
 
 
 def default_clusters(num_states: int) -> int:
@@ -213,6 +303,13 @@ class ClusterIndex:
 
     # ------------------------------------------------------------------ queries
     @property
+    def layout(self) -> FusedLayout:
+        """The set's states in its principal frame, in cluster order: a :class:`FusedLayout`,
+        so exact sums (:func:`mixgail.rewards.constraint.fused_kernel_sums`) run on it too."""
+        assert self._layout is not None  # set by build / from_state_dict
+        return self._layout
+
+    @property
     def num_clusters(self) -> int:
         return len(self.counts)
 
@@ -240,8 +337,8 @@ class ClusterIndex:
         """
         if tail not in _TAIL_CODE:
             raise MixgailError(f"unknown knn tail {tail!r}; known: {', '.join(TAILS)}")
-        if probe < 1:
-            raise MixgailError(f"knn_probe must be >= 1, got {probe}")
+        if probe < 0:
+            raise MixgailError(f"knn_probe must be >= 0, got {probe}")
         x = np.ascontiguousarray(x, dtype=np.float32)
         if x.ndim != 2 or x.shape[1] != self.centroids.shape[1]:
             raise MixgailError(f"queries must be (Q, {self.centroids.shape[1]}), got {x.shape}")
@@ -335,12 +432,12 @@ def query(xs, xsq, cross_w, cross_b, yt, ysq, offsets, counts, spread, fourth, r
         # it stays a strict bound) and the probe nearest cluster means (insertion into a
         # short sorted list).
         u_ref = np.inf
-        sel = np.full(probe, -1, np.int64)
-        seld = np.full(probe, np.inf)
+        sel = np.full(max(probe, 1), -1, np.int64)
+        seld = np.full(max(probe, 1), np.inf)
         for c in range(num_c):
             u_ref = min(u_ref, np.float64(lbs[c]))
             w2 = np.float64(w2s[c])
-            if w2 < seld[probe - 1]:
+            if probe > 0 and w2 < seld[probe - 1]:
                 k = probe - 1
                 while k > 0 and seld[k - 1] > w2:
                     seld[k] = seld[k - 1]
