@@ -1,10 +1,20 @@
-"""CoR at scale (issue 7): exact vs knn on 10k / 100k / 1M demonstration states.
+"""CoR at scale: exact vs knn on 10k / 100k / 1M demonstration states.
 
 Demonstration states come from real rollouts of the racing envs, driven by the scripted
 drivers: expert = low noise, negative = high noise (and, on Racing-v0, a speed profile
 scaled past the grip limit). The 10k query states come from other rollouts (other seeds):
 half expert-like, half negative-like drives. A set of N demonstration states is N/2 expert +
 N/2 negative states drawn (without replacement, seeded) from 500k-state pools.
+
+``clustered-29`` is synthetic (:func:`clustered_states`): 200 Gaussian clusters of std 0.5
+in 29 dimensions with centres of std 3; expert states from clusters 0-129, negative states
+from clusters 70-199 (overlapping ranges); queries drawn the same way, half each. Its
+queries fall in random clusters, where the driving queries follow each other along drives.
+
+knn chooses its near field from the error budget (``--max-error``, calibration on sample
+queries; ``--probe`` fixes it instead). ``--ab-old PATH`` also times, interleaved with the
+new code on the same index and queries, the knn kernel of another checkout's
+``cor_knn.py`` at its old fixed near field (probe 2), one thread.
 
 For each env and size it reports build time, queries/s (wall clock, and per CPU-second of
 the process: the machine is shared, so wall clock is noisy; best of 2-3 runs; knn also on one
@@ -16,6 +26,7 @@ the 10k queries and cached (``--cache``); its speed is timed on ``--exact-time-q
 
     python bench/cor_scale.py                      # everything (~15 min on 2 cores)
     python bench/cor_scale.py --sizes 10000,100000 --envs RCCar-v0
+    python bench/cor_scale.py --threads 1 --ab-old ../main/src/mixgail/rewards/cor_knn.py
 
 Writes bench/results/cor_scale.json and bench/results/cor_scale.png.
 """
@@ -23,6 +34,7 @@ Writes bench/results/cor_scale.json and bench/results/cor_scale.png.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import resource
@@ -47,6 +59,21 @@ DRIVERS = {
 }
 
 
+CLUSTERED = "clustered-29"
+"""The synthetic set's name in ``--envs`` and in the results."""
+
+
+def clustered_states(n: int, lo: int, hi: int, seed: int, dim: int = 29, clusters: int = 200) -> np.ndarray:
+    """``(n, dim)`` float32 states from Gaussian clusters ``lo..hi-1`` of the clustered set.
+
+    The cluster centres (``clusters`` of them, std 3 per dimension) are fixed by seed 0; each
+    state is a uniformly chosen centre plus normal noise of std 0.5 (``seed``).
+    """
+    centres = np.random.default_rng(0).normal(size=(clusters, dim)) * 3.0
+    rng = np.random.default_rng(seed)
+    return (centres[rng.integers(lo, hi, size=n)] + rng.normal(size=(n, dim)) * 0.5).astype(np.float32)
+
+
 def rollout_states(env_id: str, n: int, noise: float, speed_scale: float, seed: int,
                    num_envs: int = 250, steps: int = 400) -> np.ndarray:
     """``(n, obs_dim)`` float32 observations of scripted drives (noise, speed scale, seed)."""
@@ -66,6 +93,11 @@ def rollout_states(env_id: str, n: int, noise: float, speed_scale: float, seed: 
 
 def load_pools(env_id: str, cache: Path, num_queries: int) -> dict[str, np.ndarray]:
     """Expert / negative pools and the query states, generated once and cached as .npy."""
+    if env_id == CLUSTERED:
+        return {"expert": clustered_states(POOL, 0, 130, seed=1000),
+                "negative": clustered_states(POOL, 70, 200, seed=2000),
+                "queries": np.concatenate([clustered_states(num_queries // 2, 0, 130, seed=3000),
+                                           clustered_states(num_queries - num_queries // 2, 70, 200, seed=3001)])}
     (expert_drv, negative_drv) = DRIVERS[env_id]
     specs = {
         "expert": lambda: rollout_states(env_id, POOL, *expert_drv, seed=1000),
@@ -162,7 +194,8 @@ def run_size(env_id: str, pools: dict[str, np.ndarray], size: int, args: argpars
 
     # ---- knn
     rss0 = rss_mb()
-    knn, build_s, _ = timed(lambda: ConstraintReward(expert, negative, method="knn", knn_probe=args.probe))
+    knn, build_s, _ = timed(lambda: ConstraintReward(expert, negative, method="knn", knn_probe=args.probe,
+                                                     knn_max_error=args.max_error))
     knn(queries[:64])
     values, wall, cpu = timed(knn, queries, repeats=3)
     torch.set_num_threads(1)
@@ -172,19 +205,57 @@ def run_size(env_id: str, pools: dict[str, np.ndarray], size: int, args: argpars
     row["knn"] = {"build_s": build_s, "qps_wall": len(queries) / wall, "qps_cpu": len(queries) / cpu * threads,
                   "qps_wall_1thread": len(queries) / wall1,
                   "clusters": [index["expert"].num_clusters, index["negative"].num_clusters],
-                  "probe": args.probe,
+                  "probe": knn.knn_probe,
+                  "max_error_budget": args.max_error if args.probe is None else None,
+                  "calibration": None if knn.knn_calibration is None else
+                  {str(p): e for p, e in knn.knn_calibration.items()},
                   "index_mb": sum(i.nbytes() for i in index.values()) / 2**20,
                   "rss_delta_mb": rss_mb() - rss0,
                   "error": error_stats(values, reference)}
     # The tails the second-order one replaces: plain truncation and count * K(x, centroid).
     x = knn._standardise(torch.as_tensor(queries, dtype=torch.float64)).numpy()
     for tail in ("none", "centroid"):
-        log_e = index["expert"].log_kernel_sums(x, 1.0, args.probe, tail)
-        log_n = index["negative"].log_kernel_sums(x, 1.0, args.probe, tail)
+        log_e = index["expert"].log_kernel_sums(x, 1.0, knn.knn_probe, tail)
+        log_n = index["negative"].log_kernel_sums(x, 1.0, knn.knn_probe, tail)
         row["knn"][f"error_tail_{tail}"] = error_stats(cor_from_log_sums(log_e, log_n, len(expert), len(negative)),
                                                        reference)
+    if args.ab_old is not None:
+        row["ab_1thread"] = ab_old_new(knn, x, reference, len(expert), len(negative), args.ab_old)
     print(json.dumps(row), flush=True)
     return row
+
+
+def ab_old_new(knn: ConstraintReward, x: np.ndarray, reference: np.ndarray, n_e: int, n_n: int,
+               old_source: Path, old_probe: int = 2, rounds: int = 3) -> dict:
+    """Queries/s (best of ``rounds``, interleaved old / new, one thread) and errors of the old
+    knn kernel (``old_source``, a cor_knn.py of another checkout, at ``old_probe``) against
+    this one at its chosen probe, both on the same partition (the saved index) and queries."""
+    spec = importlib.util.spec_from_file_location("cor_knn_old", old_source)
+    assert spec is not None and spec.loader is not None
+    old_module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(old_module)
+    new = knn._knn
+    points = {name: knn._demo(name).points.to(torch.float32).numpy() for name in new}
+    old = {name: old_module.ClusterIndex.from_state_dict(new[name].state_dict(), points[name]) for name in new}
+    runs = {"old": (old, old_probe), "new": (new, knn.knn_probe)}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    best = {name: float("inf") for name in runs}
+    values = {}
+    try:
+        for name, (index, probe) in runs.items():  # compile outside the timing
+            index["expert"].log_kernel_sums(x[:64], 1.0, probe)
+        for _ in range(rounds):
+            for name, (index, probe) in runs.items():
+                t0 = time.perf_counter()
+                log_e = index["expert"].log_kernel_sums(x, 1.0, probe)
+                log_n = index["negative"].log_kernel_sums(x, 1.0, probe)
+                best[name] = min(best[name], time.perf_counter() - t0)
+                values[name] = cor_from_log_sums(log_e, log_n, n_e, n_n)
+    finally:
+        torch.set_num_threads(threads)
+    return {name: {"probe": probe, "qps": len(x) / best[name], "error": error_stats(values[name], reference)}
+            for name, (_, probe) in runs.items()} | {"load_avg": os.getloadavg()}
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -194,7 +265,7 @@ def plot(rows: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for env_id, marker in zip(DRIVERS, "os"):
+    for env_id, marker in zip([*DRIVERS, CLUSTERED], "os^"):
         sel = sorted((r for r in rows if r["env"] == env_id), key=lambda r: r["size"])
         if not sel:
             continue
@@ -216,10 +287,12 @@ def plot(rows: list[dict], path: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", default="RCCar-v0,Racing-v0")
+    parser.add_argument("--envs", default=f"RCCar-v0,Racing-v0,{CLUSTERED}")
     parser.add_argument("--sizes", default="10000,100000,1000000")
     parser.add_argument("--queries", type=int, default=10_000)
-    parser.add_argument("--probe", type=int, default=2)
+    parser.add_argument("--probe", type=int, default=None, help="fixed knn near field (default: from --max-error)")
+    parser.add_argument("--max-error", type=float, default=0.01, help="knn's budget of max |CoR error|")
+    parser.add_argument("--ab-old", type=Path, default=None, help="an old cor_knn.py to time against (A/B)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--exact-time-queries", type=int, default=1000)
     parser.add_argument("--cache", type=Path, default=Path("/tmp/mixgail_cor_bench"))
@@ -227,13 +300,15 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     args.cache.mkdir(parents=True, exist_ok=True)
+    load_at_start = os.getloadavg()
     rows = []
     for env_id in args.envs.split(","):
         pools = load_pools(env_id, args.cache, args.queries)
         for size in (int(s) for s in args.sizes.split(",")):
             rows.append(run_size(env_id, pools, size, args))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    result = {"threads": args.threads, "cpu": os.cpu_count(), "load_avg_at_end": os.getloadavg(),
+    result = {"threads": args.threads, "cpu": os.cpu_count(), "load_avg_at_start": load_at_start,
+              "load_avg_at_end": os.getloadavg(),
               "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "rows": rows,
               "note": "taken on a shared 2-core machine under contention; qps_cpu = queries per "
                       "CPU-second of the process x threads"}
