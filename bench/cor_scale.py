@@ -212,11 +212,14 @@ def run_size(env_id: str, pools: dict[str, np.ndarray], size: int, args: argpars
                   "index_mb": sum(i.nbytes() for i in index.values()) / 2**20,
                   "rss_delta_mb": rss_mb() - rss0,
                   "error": error_stats(values, reference)}
-    # The tails the second-order one replaces: plain truncation and count * K(x, centroid).
+    # The tails the second-order one replaces: plain truncation and count * K(x, centroid), at
+    # the fixed near field (probe 0 would leave truncation nothing to sum).
     x = knn._standardise(torch.as_tensor(queries, dtype=torch.float64)).numpy()
+    tail_probe = args.probe or 2
+    row["knn"]["tail_probe"] = tail_probe
     for tail in ("none", "centroid"):
-        log_e = index["expert"].log_kernel_sums(x, 1.0, knn.knn_probe, tail)
-        log_n = index["negative"].log_kernel_sums(x, 1.0, knn.knn_probe, tail)
+        log_e = index["expert"].log_kernel_sums(x, 1.0, tail_probe, tail)
+        log_n = index["negative"].log_kernel_sums(x, 1.0, tail_probe, tail)
         row["knn"][f"error_tail_{tail}"] = error_stats(cor_from_log_sums(log_e, log_n, len(expert), len(negative)),
                                                        reference)
     if args.ab_old is not None:

@@ -49,8 +49,10 @@ Methods:
 ``"knn"`` (kernel-ratio only)
     Sub-linear in the set size: :mod:`mixgail.rewards.cor_knn` (faiss k-means clusters; exact
     kernel terms over the states of the clusters nearest each query, which hold its nearest
-    neighbours, plus a second-order far-field term for every other cluster). Measured max
-    |error| against exact <= 0.01 (docs/cor.md). The index is built once, in the
+    neighbours, plus a second-order far-field term for every other cluster). How many
+    clusters are summed exactly is chosen from the error budget ``knn_max_error`` (default
+    0.01) on calibration queries; measured max |error| against exact stays within it
+    (docs/cor.md). The index is built (and the near field chosen) once, in the
     constructor, and saved in :meth:`ConstraintReward.state_dict`.
 ``"auto"``
     ``"knn"`` when ``|s_E| + |s_N| > AUTO_KNN_MIN_STATES`` and the form is kernel-ratio,

@@ -25,12 +25,23 @@ splits the sum:
   cluster and query). The correction factor is kept >= 0 and the term is capped at
   ``n_c f(max(|w| - R_c, 0)^2)``, the most the cluster's members can give.
 
+* **Near field from the error budget.** How many clusters a query needs exactly depends on
+  the data: on lumpy driving states the nearest ones matter, on well-separated Gaussian
+  clusters the far field alone is within 1e-4 of exact. So the owner
+  (:class:`mixgail.rewards.constraint.ConstraintReward`, ``knn_max_error``) measures the
+  error of each probe, smallest first (:func:`probe_candidates`, 0 = far field only), on
+  :func:`calibration_queries` against exact sums, and keeps the first within
+  :data:`CALIBRATION_MARGIN` of the budget (:func:`choose_probe`). A measured choice, not a
+  proof: the per-cluster caps give a rigorous interval, but it is far too loose to size the
+  near field with (docs/cor.md).
+
 The plain "count times kernel at the centroid" far field (``tail="centroid"``) and no far
 field at all (``tail="none"``, plain truncation) are kept for the measurements.
 
 Cost per query and set: a row of 2C cross terms (``||x - mu_c||^2`` and ``x . m3_c``, 2Ck
 multiply-adds), three vectorised passes over the C clusters and ``probe * N / C`` exact
-pairs, instead of N pairs; all in one numba kernel (one parallel region per call). Sums are
+pairs (these are what a smaller near field saves: a query's clusters are read from memory,
+and queries in random clusters miss the cache on them), instead of N pairs; all in one numba kernel (one parallel region per call). Sums are
 formed relative to ``u_ref = min_c 1 + max(|w_c| - R_c, 0)^2 / a``, a lower bound of
 ``1 + d^2 / a`` over all states, so every term is <= 1 and the largest is not tiny: no
 overflow or underflow at any alpha or distance.
@@ -331,7 +342,8 @@ class ClusterIndex:
         Args:
             x: ``(Q, D)`` standardised queries.
             alpha: kernel sharpness a > 0.
-            probe: clusters nearest each query summed exactly (>= 1; all clusters: exact).
+            probe: clusters nearest each query summed exactly (0: the far field alone; all
+                clusters: exact).
             tail: far field: "second-order" (default), "centroid" (count * K(x, mu_c)) or
                 "none" (plain truncation to the near field).
         """
