@@ -36,7 +36,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from cor_scale import demo_sets, load_pools
 
-from mixgail.rewards import constraint
+from mixgail.rewards import cor_exact
 from mixgail.rewards.constraint import ConstraintReward
 
 
@@ -144,15 +144,15 @@ def main() -> None:
             row["baseline_tiled_threads2"] = rate(baseline[1](expert, negative), queries[:2000], 2, repeats=1)
         # Query group sweep (queries sharing each demo-state load), 1 thread.
         sweep = {}
-        original = constraint._QUERY_GROUP
+        original = cor_exact._QUERY_GROUP
         try:
             for group in (2, 3, 4):
-                constraint._QUERY_GROUP = group
-                constraint._fused_kernel.cache_clear()
+                cor_exact._QUERY_GROUP = group
+                cor_exact._fused_kernel.cache_clear()
                 sweep[str(group)] = rate(cor, queries[:4000], 1)["qps_cpu"]
         finally:
-            constraint._QUERY_GROUP = original
-            constraint._fused_kernel.cache_clear()
+            cor_exact._QUERY_GROUP = original
+            cor_exact._fused_kernel.cache_clear()
         row["query_group_sweep_qps_cpu_1thread"] = sweep
         pairs = (rank + 1) * args.size  # multiply-adds per query
         row["sgemm_ceiling_qps"] = {t: f / pairs for t, f in sgemm.items()}

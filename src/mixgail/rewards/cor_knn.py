@@ -53,7 +53,7 @@ import numpy as np
 import torch
 
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import (
+from mixgail.rewards.cor_exact import (
     FASTMATH_SOURCE,
     FusedLayout,
     compile_kernel,
@@ -297,7 +297,7 @@ def _query_kernel(dim: int) -> Any:
     """Compile (once per state dimension) the per-query near/far kernel.
 
     The near-field dot product is unrolled over the dimension (see
-    :func:`mixgail.rewards.constraint.unrolled_dot_source`); the cluster loops are plain.
+    :func:`mixgail.rewards.cor_exact.unrolled_dot_source`); the cluster loops are plain.
     """
     dot = unrolled_dot_source(dim, "x", "yt", "j")
     dot_w = unrolled_dot_source(dim, "x", "cross_w", "c")
