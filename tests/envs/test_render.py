@@ -12,19 +12,10 @@ from PIL import Image
 
 import mixgail  # noqa: F401  (registers the envs)
 from mixgail.cli import main
+from mixgail.drive import drive_title, record_drive, record_policy_gif, write_animation
 from mixgail.envs.rccar import RCCarEnv
 from mixgail.envs.rccar_vector import RCCarVectorEnv
-from mixgail.envs.render import (
-    CAPTION_PX,
-    caption_frame,
-    drive_title,
-    CAR_COLOUR,
-    RAY,
-    record_drive,
-    record_policy_gif,
-    render_top_view,
-    write_animation,
-)
+from mixgail.envs.render import CAPTION_PX, CAR_COLOUR, RAY, caption_frame, render_top_view
 from mixgail.envs.tracks import make_track
 from mixgail.errors import MixgailError
 
@@ -184,7 +175,7 @@ def test_mujoco_without_an_opengl_platform_names_mujoco_gl_egl(gl: str, tmp_path
 
     script = (
         "import numpy as np, sys\n"
-        "from mixgail.envs.render import record_drive\n"
+        "from mixgail.drive import record_drive\n"
         "class P:\n"
         "    env_id = 'Hopper-v5'\n"
         "    def act(self, obs, deterministic=True): return np.zeros((len(obs), 3), np.float32)\n"

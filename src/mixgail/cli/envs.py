@@ -25,7 +25,7 @@ def render(
 ) -> None:
     """Drive one episode with the scripted driver or a trained policy and write an animation,
     each frame captioned with the driver, episode seed, step and return so far."""
-    from mixgail.envs.render import record_drive
+    from mixgail.drive import record_drive
     from mixgail.outputs import check_output, claim_output
 
     check_output(out, "animation", force=force)  # before anything else

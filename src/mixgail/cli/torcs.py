@@ -33,7 +33,8 @@ def doctor_cmd(
     launch: bool = typer.Option(True, "--launch/--no-launch", help="Also start TORCS once and drive a few steps."),
 ) -> None:
     """Say what is installed and what is missing, with the exact commands that fix it."""
-    from mixgail.envs.torcs.install import doctor, installed_tracks
+    from mixgail.envs.torcs.doctor import doctor
+    from mixgail.envs.torcs.install import installed_tracks
 
     checks = doctor(launch=launch)
     for c in checks:

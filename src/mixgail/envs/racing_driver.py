@@ -4,7 +4,7 @@ It stands in for the paper's expert driver and checks the physics (it has to lap
 built-in track without touching a wall). It reads the simulator's privileged state (pose,
 velocities, wheel slip, centre-line position), not the observation.
 
-* **Steering**: pure pursuit (:func:`mixgail.envs.scripted.pure_pursuit_steering`) on the
+* **Steering**: pure pursuit (:func:`mixgail.envs.pursuit.pure_pursuit_steering`) on the
   centre line, looking ``lookahead_time`` seconds ahead (at least ``lookahead_min`` metres).
 * **Target speed**: a profile along the centre line computed once per track: the cornering
   limit ``v = sqrt(grip mu g / (kappa - grip mu c_down / m))`` (``kappa`` the smoothed
@@ -30,7 +30,7 @@ import numpy as np
 
 from mixgail.envs import car_dynamics as cd
 from mixgail.envs.car_dynamics import CarParams
-from mixgail.envs.scripted import pure_pursuit_steering
+from mixgail.envs.pursuit import pure_pursuit_steering
 from mixgail.envs.track import Track
 from mixgail.errors import MixgailError
 

@@ -8,7 +8,9 @@ negative demonstrations.
 
 :func:`make_scripted_driver` works for the native batched envs, single envs (wrapped or not)
 and Gymnasium ``SyncVectorEnv``s of single envs. For Racing-v0 envs it hands over to
-:class:`mixgail.envs.racing_driver.RacingScriptedDriver` (pure pursuit plus speed control).
+:class:`mixgail.envs.racing_driver.RacingScriptedDriver` (pure pursuit plus speed control),
+for Torcs-v0 to :class:`mixgail.envs.torcs.driver.TorcsScriptedDriver`. It is the top of the
+drivers: they share the steering law of :mod:`mixgail.envs.pursuit` and never import it.
 """
 
 from __future__ import annotations
@@ -19,61 +21,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mixgail.envs.track import Track
+from mixgail.envs.pursuit import pure_pursuit_steering  # re-exported: it was defined here first
 from mixgail.errors import MixgailError
 
 __all__ = ["RCCarScriptedDriver", "make_scripted_driver", "pure_pursuit_steering"]
 
 Driver = Callable[[np.ndarray], np.ndarray]
-
-
-def pure_pursuit_steering(
-    track: Track,
-    xy: np.ndarray,
-    yaw: np.ndarray,
-    idx: np.ndarray | None,
-    lookahead: np.ndarray | float,
-    wheelbase: float,
-    max_steer: float,
-) -> np.ndarray:
-    """Pure-pursuit steering angle towards the centre line ``lookahead`` metres ahead.
-
-    The geometry is the rear axle's (``wheelbase / 2`` behind the car's centre ``xy``): for
-    a target at distance ``ld`` and bearing ``alpha`` from it, the arc through the target
-    has curvature ``2 sin(alpha) / ld`` and a bicycle follows it at
-    ``atan(wheelbase * curvature)``. A target behind the rear axle gives full lock towards
-    the target's side.
-
-    Args:
-        track: the track.
-        xy: (B, 2) car centres, m.
-        yaw: (B,) headings, rad.
-        idx: (B,) centre segments of the previous projection (a hint), or None.
-        lookahead: (B,) or scalar distance along the centre line from the car's projection
-            to the target, m.
-        wheelbase: axle distance, m.
-        max_steer: steering limit, rad; the result is clipped to +-max_steer.
-
-    Returns:
-        (B,) steering angles, rad (+ left).
-    """
-    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
-    c, s = np.cos(yaw), np.sin(yaw)
-    rear = xy - 0.5 * wheelbase * np.stack([c, s], axis=1)
-    arc, _, _ = track.project(xy, hint=idx)
-    target = track.point_at(arc + np.broadcast_to(lookahead, arc.shape))
-    d = target - rear
-    # Target in the car frame: x forward, y left.
-    lx = c * d[:, 0] + s * d[:, 1]
-    ly = -s * d[:, 0] + c * d[:, 1]
-    ld2 = np.maximum(lx * lx + ly * ly, 1e-12)
-    curvature = 2.0 * ly / ld2  # = 2 sin(alpha) / ld
-    delta = np.arctan(wheelbase * curvature)
-    # A target behind the car (lx <= 0) means turning round: full lock towards its side.
-    behind = lx <= 0.0
-    delta = np.where(behind, np.where(ly < 0.0, -max_steer, max_steer), delta)
-    return np.clip(delta, -max_steer, max_steer)
 
 
 class _SimState:

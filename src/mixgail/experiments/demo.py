@@ -32,7 +32,7 @@ README and ``mixgail demo --help`` state the same figures (tests/experiments/tes
 
 def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, show_progress: bool = True) -> Path:
     """Run the demo into ``out``; returns the path of table.md (``show_progress``: bars on stderr)."""
-    from mixgail.envs.render import record_policy_gif
+    from mixgail.drive import record_policy_gif
     from mixgail.nets.policy import Policy
 
     started = time.perf_counter()

@@ -1,4 +1,6 @@
-"""Finding Debian's TORCS, building the bridge robot against its headers, and ``doctor``.
+"""Finding Debian's TORCS and building the bridge robot against its headers.
+
+``mixgail torcs doctor``, which reports on both, is :mod:`mixgail.envs.torcs.doctor`.
 
 Nothing is written into the system's folders: the robot is compiled into a user cache
 (``$MIXGAIL_TORCS_CACHE``, else ``$XDG_CACHE_HOME/mixgail/torcs``, else
@@ -306,68 +308,11 @@ def install(source: Path | None = None, force: bool = False, log=print) -> Torcs
     return find_torcs()
 
 
-# -------------------------------------------------------------------------- doctor
-@dataclass(frozen=True)
-class Check:
-    """One line of ``mixgail torcs doctor``."""
+def __getattr__(name: str):
+    # ``doctor`` and ``Check`` moved to mixgail.envs.torcs.doctor, which launches the env (and
+    # the env imports this module); they are still served from here (PEP 562).
+    if name in ("Check", "doctor"):
+        from mixgail.envs.torcs import doctor
 
-    name: str
-    ok: bool
-    detail: str
-    fix: str = ""
-
-
-def doctor(launch: bool = True) -> list[Check]:
-    """What is installed and what is missing, with the command that fixes each gap.
-
-    With ``launch`` (and everything present) it also starts TORCS once and drives a few
-    steps.
-    """
-    checks: list[Check] = []
-    binary, data = find_system_torcs()
-    checks.append(Check("torcs", binary is not None, str(binary) if binary else "torcs-bin not found",
-                        "apt-get install -y torcs"))
-    checks.append(Check("torcs-data", data is not None, str(data) if data else "tracks not found",
-                        "apt-get install -y torcs-data"))
-    cxx = shutil.which("g++") or shutil.which("c++")
-    checks.append(Check("c++ compiler", cxx is not None, cxx or "g++ not found",
-                        "apt-get install -y g++"))
-    plib = Path("/usr/include/plib/sg.h").is_file()
-    checks.append(Check("plib headers", plib, "/usr/include/plib/sg.h" if plib else "missing",
-                        "apt-get install -y libplib-dev"))
-    inc = (include_dir() / "robot.h").is_file()
-    checks.append(Check("torcs headers", inc, str(include_dir()) if inc else "not cached",
-                        _deb_source_hint() + " && mixgail torcs install"))
-    robot = robot_path()
-    checks.append(Check("bridge robot", robot.is_file(),
-                        str(robot) if robot.is_file() else "not built for this bridge.cpp",
-                        "mixgail torcs install"))
-    if launch and all(c.ok for c in checks):
-        checks.append(_launch_check())
-    return checks
-
-
-def _launch_check() -> Check:
-    import time
-
-    from mixgail.envs.torcs.env import TorcsEnv
-
-    try:
-        env = TorcsEnv()
-        try:
-            t0 = time.perf_counter()
-            env.reset(seed=0)
-            t1 = time.perf_counter()
-            n = 0
-            while n < 2000:
-                _, _, term, trunc, _ = env.step([0.0, 0.3, 0.0])
-                n += 1
-                if term or trunc:
-                    env.reset()
-            t2 = time.perf_counter()
-        finally:
-            env.close()
-    except Exception as exc:  # the check reports any failure as a line
-        return Check("launch", False, f"{type(exc).__name__}: {exc}", "mixgail torcs install --force")
-    return Check("launch", True, f"first observation in {1e3 * (t1 - t0):.0f} ms, "
-                                 f"{n / (t2 - t1):,.0f} steps/s")
+        return getattr(doctor, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
