@@ -89,11 +89,19 @@ def test_entropy_bonus_raises_the_log_std():
     assert (actor.log_std.detach() > start).all()
 
 
-def test_subsampled_fisher_still_respects_the_bound():
+@pytest.mark.parametrize("fisher_fraction", [0.25, 1 / 256])
+def test_subsampled_fisher_still_respects_the_bound(fisher_fraction):
+    """The Fisher products see only every k-th state, but the line search measures the KL on
+    the whole batch, so an accepted step keeps it within max_kl. At 1/256 the Fisher rests on
+    4 of 1,024 states and the full step overshoots: the bound holds only because the search
+    shrinks it."""
     actor, obs, actions, adv, old_lp = make_problem(n=1024)
     with torch.no_grad():
         old_mean, old_log_std = actor.mean_net(obs).clone(), actor.log_std.clone()
-    stats = trpo_step(actor, obs, actions, adv, old_lp, TRPOConfig(max_kl=0.01, fisher_fraction=0.25))
-    if stats["policy/accepted"]:
-        assert exact_kl(actor, obs, old_mean, old_log_std) <= 0.01
+    stats = trpo_step(actor, obs, actions, adv, old_lp, TRPOConfig(max_kl=0.01, fisher_fraction=fisher_fraction))
+    assert stats["policy/accepted"] == 1.0  # the problem is learnable: a step must be taken
+    kl = exact_kl(actor, obs, old_mean, old_log_std)
+    assert 0.0 < kl <= 0.01
+    assert stats["policy/kl"] == pytest.approx(kl, rel=1e-4)
+    assert stats["policy/step_norm"] > 0.0 and stats["policy/surrogate_gain"] > 0.0
     assert np.isfinite(stats["policy/entropy"])

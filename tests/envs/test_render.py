@@ -116,7 +116,8 @@ def test_cli_render_scripted_and_errors(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_cli_render_checkpoint(tmp_path: Path, capsys: pytest.CaptureFixture):
-    torch = pytest.importorskip("torch")
+    import torch
+
     from mixgail.nets.policy import Policy
 
     env = gym.make("mixgail/RCCar-v0")

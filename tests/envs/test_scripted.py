@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 
 import gymnasium as gym
 import numpy as np
@@ -118,8 +117,6 @@ def test_errors():
         make_scripted_driver(gym.make("Pendulum-v1"))
 
 
-@pytest.mark.skipif(importlib.util.find_spec("mixgail.envs.racing_driver") is None,
-                    reason="Racing-v0 driver not built yet")
 def test_dispatches_to_the_racing_driver():
     from mixgail.envs.racing_driver import RacingScriptedDriver
 

@@ -25,9 +25,15 @@ def _sets(seed: int = 0, dim: int = 3) -> tuple[np.ndarray, np.ndarray]:
     return expert, negative
 
 
-def test_public_names() -> None:
-    assert mixgail.constraint_reward is constraint_reward
-    assert mixgail.ConstraintReward is ConstraintReward
+def test_the_package_level_cor_separates_expert_from_negative_states() -> None:
+    """``mixgail.constraint_reward`` / ``mixgail.ConstraintReward`` (the names the README uses)
+    compute CoR: at the centre of the expert cloud it is near 1, at the negative one near 0, and
+    the function and the object agree."""
+    expert, negative = _sets()
+    states = np.array([[2.0, 2.0, 2.0], [-2.0, -2.0, -2.0]])
+    values = mixgail.constraint_reward(states, expert, negative)
+    assert values.shape == (2,) and values[0] > 0.8 and values[1] < 0.2
+    np.testing.assert_allclose(mixgail.ConstraintReward(expert, negative)(states), values, rtol=0, atol=0)
 
 
 @pytest.mark.parametrize("form", FORMS)
