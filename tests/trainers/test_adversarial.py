@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from mixgail.evaluation import eval_protocol
 
@@ -184,3 +185,75 @@ def test_every_seed_and_method_is_evaluated_on_the_same_episodes(tmp_path, pendu
     train_expert(expert, tmp_path / "expert")
     seen.append(json.loads((tmp_path / "expert" / "config.json").read_text())["eval_seeds"])
     assert all(s == list(eval_protocol("Pendulum-v1", 2).seeds) for s in seen), seen
+
+
+class _ScriptedCritic(torch.nn.Module):
+    """A stand-in for the trainer's MultiHeadCritic: every state's value on head ``name`` is
+    ``script[trainer.iteration][name]``, so the values at the initial states s0 (and with them
+    dV_D and dV_C of eqs. 12-13) are set by the test. The real critic is kept underneath, times
+    zero, so that the loop's critic fit still has a graph to step through."""
+
+    def __init__(self, real: torch.nn.Module, trainer: AdversarialTrainer, script: list[dict[str, float]]):
+        super().__init__()
+        self.real, self.trainer, self.script = real, trainer, script
+
+    @property
+    def heads(self) -> list[str]:
+        return self.real.heads
+
+    def forward(self, obs_norm: torch.Tensor) -> dict[str, torch.Tensor]:
+        level = self.script[self.trainer.iteration]
+        return {name: 0.0 * v + level[name] for name, v in self.real(obs_norm).items()}
+
+    def value(self, name: str, obs_norm: torch.Tensor) -> torch.Tensor:
+        return self.forward(obs_norm)[name]
+
+
+# V_D(s0), V_C(s0) after each iteration's critic fit (index: iteration, 1-based), and the eta
+# the conditional rule must leave after it (eta0 1, decay 0.5; eta <- 0.5 eta iff dV_D > dV_C):
+#   1: no earlier values yet               -> 1     (and no deltas logged)
+#   2: dV_D = 1.0 - 0.0 = 1.0 > dV_C = 0.5  -> 0.5
+#   3: dV_D = 0.2 < dV_C = 0.5              -> 0.5
+#   4: dV_D = 0.0 = dV_C = 0.0 (not greater) -> 0.5
+#   5: dV_D = 1.8 > dV_C = -0.5             -> 0.25
+#   6: dV_D = -1.0 > dV_C = -2.0            -> 0.125 (both fell; V_C fell more)
+_SCRIPT = [
+    {"gail": 0.0, "cor": 0.0},  # index 0: before the first iteration (not read)
+    {"gail": 0.0, "cor": 0.0},
+    {"gail": 1.0, "cor": 0.5},
+    {"gail": 1.2, "cor": 1.0},
+    {"gail": 1.2, "cor": 1.0},
+    {"gail": 3.0, "cor": 0.5},
+    {"gail": 2.0, "cor": -1.5},
+]
+_EXPECTED_ETA = [1.0, 0.5, 0.5, 0.5, 0.25, 0.125]
+_EXPECTED_DELTAS = [None, (1.0, 0.5), (0.2, 0.5), (0.0, 0.0), (1.8, -0.5), (-1.0, -2.0)]
+
+
+def test_conditional_eta_decays_in_the_loop_exactly_when_v_gail_gains_more(pendulum_expert, pendulum_negative) -> None:
+    """MixGAIL's conditional rule as the training loop applies it (Algorithm 1 line 5): after
+    each policy step and critic fit, the values at the fixed initial states are compared with
+    the previous iteration's, and eta decays only where dV_D > dV_C."""
+    config = _config("mixgail", eta0=1.0, eta_schedule="conditional", eta_decay=0.5, steps=6 * 2 * 16,
+                     num_envs=2, rollout_steps=16, critic_epochs=1, eval_every=10**9)
+    trainer = AdversarialTrainer(config, pendulum_expert, pendulum_negative)
+    trainer.critic = _ScriptedCritic(trainer.critic, trainer, _SCRIPT)
+    for expected_eta, expected_deltas in zip(_EXPECTED_ETA, _EXPECTED_DELTAS):
+        eta_used = trainer.eta
+        stats = trainer.iterate()
+        assert stats["eta"] == eta_used  # the iteration's rewards were weighted with the old eta
+        assert trainer.eta == expected_eta, (trainer.iteration, trainer.eta)
+        assert trainer.term_weights == {"gail": 1.0, "cor": expected_eta}
+        if expected_deltas is None:
+            assert "eta/delta_v_gail" not in stats and "eta/delta_v_cor" not in stats
+        else:
+            assert (stats["eta/delta_v_gail"], stats["eta/delta_v_cor"]) == pytest.approx(expected_deltas)
+
+
+def test_conditional_eta_stays_put_without_the_cor_term(pendulum_expert, pendulum_negative) -> None:
+    """GAIL has no CoR term: eta is 0 and the conditional rule never runs."""
+    trainer = AdversarialTrainer(_config("gail", eta_schedule="conditional", eta_decay=0.5, steps=2 * 2 * 16,
+                                         num_envs=2, rollout_steps=16, eval_every=10**9), pendulum_expert, None)
+    for _ in range(2):
+        stats = trainer.iterate()
+        assert trainer.eta == 0.0 and "eta/delta_v_gail" not in stats
