@@ -22,11 +22,7 @@ _COMMAND_MODULES = ("envs", "rl", "data", "train", "experiments", "torcs", "expo
 
 def _load_commands() -> None:
     for name in _COMMAND_MODULES:
-        try:
-            importlib.import_module(f"mixgail.cli.{name}")
-        except ModuleNotFoundError as exc:  # a group not written yet
-            if exc.name != f"mixgail.cli.{name}":
-                raise
+        importlib.import_module(f"mixgail.cli.{name}")
 
 
 def _click_exceptions():

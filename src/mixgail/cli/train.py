@@ -114,9 +114,8 @@ def run_training(options: TrainOptions) -> None:
 
 
 def _run_adversarial(options: TrainOptions, env_id: str) -> None:
-    import importlib
-
     from mixgail.data.demonstrations import load_demonstrations
+    from mixgail.trainers.adversarial import CHECKPOINT_FILE, CHECKPOINT_KIND, train_adversarial
     from mixgail.trainers.config import AdversarialConfig
 
     given = {
@@ -134,18 +133,8 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
     load_demonstrations(options.expert, env=env_id, label="expert")
     if options.negative is not None:
         load_demonstrations(options.negative, env=env_id, label="negative")
-    try:
-        adversarial = importlib.import_module("mixgail.trainers.adversarial")
-    except ModuleNotFoundError as exc:
-        if exc.name != "mixgail.trainers.adversarial":
-            raise
-        adversarial = None
-    train_adversarial = getattr(adversarial, "train_adversarial", None)
-    if train_adversarial is None:
-        raise MixgailError(f"--algo {options.algo} is not available yet (the adversarial trainer is not wired)")
-    checkpoint_file = getattr(adversarial, "CHECKPOINT_FILE", "checkpoint.pt")
-    checkpoint, kind = options.out / checkpoint_file, getattr(adversarial, "CHECKPOINT_KIND", "")
-    with _claim(options, checkpoint=checkpoint_file):
+    checkpoint, kind = options.out / CHECKPOINT_FILE, CHECKPOINT_KIND
+    with _claim(options, checkpoint=CHECKPOINT_FILE):
         done = checkpoint_env_steps(checkpoint, kind) if options.resume else None
         if done is not None and done >= options.steps:
             typer.echo(nothing_to_do(options.out, done, options.steps))

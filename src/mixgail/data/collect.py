@@ -350,16 +350,9 @@ def make_source(
     if speed_scale <= 0:
         raise MixgailError(f"--speed-scale must be > 0, got {speed_scale}")
     if policy == "scripted":
-        try:
-            from mixgail.envs.scripted import make_scripted_driver
-        except ModuleNotFoundError:
-            raise MixgailError("the scripted driver is not available yet") from None
-        try:
-            driver = make_scripted_driver(env, noise=noise, speed_scale=speed_scale, seed=seed)
-        except ModuleNotFoundError as exc:  # a driver module of the envs not written yet
-            if not (exc.name or "").startswith("mixgail."):
-                raise
-            raise MixgailError(f"the scripted driver for {env_id} is not available yet") from None
+        from mixgail.envs.scripted import make_scripted_driver
+
+        driver = make_scripted_driver(env, noise=noise, speed_scale=speed_scale, seed=seed)
         return DemoSource(
             name=f"scripted(noise={noise:g}, speed_scale={speed_scale:g})", driver=driver
         )
