@@ -40,7 +40,7 @@ class TRPOConfig:
     backtrack_coef: float = 0.8
     """Step shrink factor per line-search trial."""
     entropy_coef: float = 0.0
-    """Entropy bonus lambda in the surrogate (lambda * H(pi), ALGORITHM.md)."""
+    """Entropy bonus lambda in the surrogate (lambda * H(pi))."""
     fisher_fraction: float = 1.0
     """Fraction of the batch (every k-th row) used for Fisher-vector products; the gradient
     and the line search always use the full batch."""

@@ -395,7 +395,7 @@ def _env_facts(demos: Demonstrations) -> tuple[gym.spaces.Box, gym.spaces.Box, A
 
     Spaces come from the dataset when collection recorded them, else from the registered env;
     an env that is not registered here gets unbounded boxes of the stored shapes (what datasets
-    written before issue 14 hold) and no EnvSpec.
+    written before spaces were recorded hold) and no EnvSpec.
     """
     import dataclasses
 
@@ -651,7 +651,7 @@ def _foreign_env(meta: dict[str, Any], root: Path) -> tuple[str, dict[str, Any]]
 
 def _stored_spaces(meta: dict[str, Any], obs_shape: tuple, action_shape: tuple) -> tuple[Any, Any]:
     """The Box spaces in Minari's metadata (JSON), or None where missing, unbounded (datasets
-    written before issue 14) or not a Box of the stored shape."""
+    written before spaces were recorded) or not a Box of the stored shape."""
     result = []
     for key, shape in (("observation_space", obs_shape), ("action_space", action_shape)):
         space = None
@@ -807,7 +807,7 @@ def export_minari(path: str | os.PathLike, dataset_id: str, force: bool = False)
     from mixgail.outputs import temp_sibling
 
     load_demonstrations(path, label="expert")  # validate before copying (any label will do)
-    # Minari's parser accepts an id without -vN and then fails on int(None) (issue 14).
+    # Minari's parser accepts an id without -vN and then fails on int(None).
     match = DATASET_ID_RE.fullmatch(dataset_id)
     if match is None or match.group("version") is None:
         raise MixgailError(

@@ -383,7 +383,7 @@ class RacingSim:
     (furthest distance this episode), ``idx`` (centre segment), ``laps``, ``elapsed`` (steps),
     ``collisions`` (all (B,)); ``obs`` (B, 29) float32 holds the current observations. One
     kernel call steps every car: serial by default (on a small machine that runs several jobs
-    at once, numba threads compete with the other jobs: a parallel loop measured 5x *slower*),
+    at once, numba threads compete with the other jobs and a parallel loop runs *slower*),
     threaded over the cars with ``MIXGAIL_NUMBA_PARALLEL=1`` for B >= 128.
     Randomness comes from the caller's Generators (:meth:`reset_envs`), so the single env and
     each sub-env of the batched env draw the same numbers.

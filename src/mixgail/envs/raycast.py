@@ -30,8 +30,8 @@ _PARALLEL_MIN_RAYS = 4096  # below this, thread start-up costs more than it save
 def numba_parallel() -> bool:
     """Whether batched kernels may use numba threads: ``MIXGAIL_NUMBA_PARALLEL=1``.
 
-    Off by default: measured on a shared 2-core machine, the threaded kernels were up to 10x
-    slower than the serial ones once other processes competed for the cores.
+    Off by default: on a small machine shared with other jobs the threaded kernels compete for
+    the cores and run slower than the serial ones (bench/env_speed.py compares them).
     """
     return os.environ.get("MIXGAIL_NUMBA_PARALLEL", "0") == "1"
 

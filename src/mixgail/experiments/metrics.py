@@ -1,7 +1,7 @@
 """What the paper's tables measure, as pure functions on learning curves.
 
 A curve is ``(env_steps (K,), scaled_performance (K,))`` from one run's evaluations. The
-paper's definitions (ALGORITHM.md, "Experimental protocol"):
+paper's definitions (docs/evaluation.md applies them):
 
 - hitting time: the first env step at which the *seed-averaged* curve reaches 0.95;
   a curve that never reaches it has no hitting time ("> budget", as in Table III);

@@ -15,8 +15,8 @@ So Table III on RCCar-v0 uses exactly 4,510 vs 2,255 + 2,255, Table I on Racing-
 
 Why a quarter for the racing envs: 12,200 pairs are six full 100 s drives of Racing-v0, which
 cover its circuit many times over, and exact CoR costs |s_E| + |s_N| kernel evaluations per
-rollout state, so the TORCS-size sets (48,927 states) would make a MixGAIL iteration about
-four times slower than a GAIL one on this 2-core machine. Pass other sizes with your own
+rollout state, so the TORCS-size sets (48,927 states) would make a MixGAIL iteration several
+times slower than a GAIL one (bench/mixgail_iteration.py). Pass other sizes with your own
 preset (``make_preset(...)`` then ``dataclasses.replace``), or use the sub-linear CoR.
 """
 
@@ -48,8 +48,8 @@ DEFAULT_TRAIN = {
     "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 4_096},
     "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960},
     # TORCS: 8 simulator processes per run (4 per core here). One Python controller steps them
-    # all, and its per-step cost (policy, bookkeeping) is paid once per batch: 8 envs gave
-    # 2x the training env steps/s of 2 (3.7k -> 7.6k, MixGAIL, 2,048 steps per iteration).
+    # all, and its per-step cost (policy, bookkeeping) is paid once per batch, so 8 envs train
+    # faster than 2 (bench/torcs_speed.py).
     "mixgail/Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "eval_every": 40_960},
 }
 """Training defaults per env, merged under each method's own overrides. Evaluation is the

@@ -1,6 +1,6 @@
 """The GAIL discriminator D_w(s, a) (paper eq. 1).
 
-Sign convention, stated once for the whole library (ALGORITHM.md):
+Sign convention, stated once for the whole library (docs/rewards.md uses it):
 
     the network outputs a logit l(s, a) and D(s, a) = sigmoid(l) is the paper's D, which
     tends to 1 on *policy* samples and to 0 on *expert* samples.

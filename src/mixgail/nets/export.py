@@ -1,4 +1,4 @@
-"""Policies outside mixgail: self-contained ONNX and TorchScript files (issue 14).
+"""Policies outside mixgail: self-contained ONNX and TorchScript files.
 
 A :class:`~mixgail.nets.policy.Policy` cannot be exported as it is: its normaliser keeps a
 dict as extra state (tracing and the ONNX exporter call ``.detach()`` on every state-dict

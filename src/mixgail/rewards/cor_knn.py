@@ -1,4 +1,4 @@
-"""Sub-linear kernel sums for CoR (``method="knn"``, issue 7): near field exact, far field expanded.
+"""Sub-linear kernel sums for CoR (``method="knn"``): near field exact, far field expanded.
 
 CoR's kernel-ratio form needs ``S(x) = sum_j K_a(x, y_j)`` over each demonstration set. The
 Student-t kernel has heavy tails: in 20-29 dimensions almost all of S comes from states that

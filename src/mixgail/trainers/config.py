@@ -24,8 +24,8 @@ UNUSED_FIELDS = {
     "mixgail": (),
     "mixgail-gradient": _COR_FIELDS,
 }
-"""Fields a method does not read: left out of its run's config.json (issue 14: GAIL's listed
-eta0 and eta_schedule), kept in the checkpoint so that --resume compares whole configs."""
+"""Fields a method does not read: left out of its run's config.json (GAIL's
+would otherwise list eta0 and eta_schedule), kept in the checkpoint so that --resume compares whole configs."""
 
 
 @dataclass

@@ -157,7 +157,7 @@ class ExpertConfig:
 
 EXPERT_PRESETS: dict[str, dict[str, Any]] = {
     # Pendulum: short credit assignment (gamma 0.9) and many small PPO steps; with these,
-    # both PPO and TRPO pass -200 well within 300k env steps (see bench / issue 3 notes).
+    # both PPO and TRPO pass -200 well within 300k env steps (tests/trainers/test_rl.py trains it for 40k).
     "Pendulum-v1": {"gamma": 0.9, "lr": 1e-3, "ppo": {"minibatch_size": 64},
                     "critic_epochs": 10, "critic_minibatch": 64},
     # RCCar: the progress reward sums to 1 over a run; PPO finishes the corridor in ~40k steps.

@@ -67,7 +67,7 @@ class TorcsEnv(gym.Env):
     Debian's stock ``torcs`` 1.3.7 runs a practice race from the console (no window, OpenGL
     or sound) with mixgail's bridge robot at the wheel. Every 0.02 s of simulated time (one
     env step: TORCS's robot period) the robot sends the sensors and waits for the action, so
-    TORCS runs as fast as the CPU allows (tens of thousands of steps per second). A reset
+    TORCS runs as fast as the CPU allows (bench/results/torcs_speed.json). A reset
     ends the race in-process and starts the next one (a few ms); TORCS is relaunched only
     when it dies. Build the robot once with ``mixgail torcs install``.
 

@@ -1,9 +1,9 @@
 """Where TORCS and its Python controller run (docs/torcs.md, "Placement").
 
 On this kind of KVM guest a cross-CPU wake-up costs more than a simulation step, so a
-lockstep TORCS whose simulator and controller sit on different CPUs runs about 4x slower
-than one where they share a CPU (measured through plain ``gymnasium.make``, see
-bench/torcs_speed.py). The defaults therefore place them:
+lockstep TORCS whose simulator and controller sit on different CPUs runs several times
+slower than one where they share a CPU (bench/torcs_speed.py measures both through plain
+``gymnasium.make``; the figures are in bench/results/torcs_speed.json). The defaults therefore place them:
 
 - the single env (``mixgail/Torcs-v0``): torcs-bin and the controlling thread on one CPU
   (the one the controller is running on), unless the user already restricted this

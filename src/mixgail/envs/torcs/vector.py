@@ -4,7 +4,7 @@
 returns :class:`TorcsVectorEnv`. The policy runs batched in the caller's rollout; each step
 sends the B actions to the B TORCS processes first and only then waits for the B replies, so
 the simulators run in parallel, one per core (each pinned to its own CPU by default: unpinned,
-two instances were measured slower than one).
+two instances ran slower than one; bench/torcs_speed.py).
 
 Conventions (docs/DESIGN.md), as in Racing-v0's batched env:
 
@@ -82,8 +82,8 @@ class TorcsVectorEnv(VectorEnv):
         spin_us: how long each robot polls for its next command before it blocks (see
             :class:`~mixgail.envs.torcs.launch.TorcsProcess`). The default, 100 us, covers
             the controller's work between steps at small B: the robots on other CPUs than
-            the controller then need no cross-CPU wake-up (measured on 2 cores, B=2:
-            about 2x the steps/s of blocking at once; bench/torcs_speed.py).
+            the controller then need no cross-CPU wake-up (bench/torcs_speed.py compares it
+            with blocking at once).
         **config: the fields of :class:`~mixgail.envs.torcs.config.TorcsConfig`.
     """
 
