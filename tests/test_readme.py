@@ -30,6 +30,14 @@ def test_ci_runs_the_readme_test_command() -> None:
     assert _readme_commands()[1] in ci.splitlines()
 
 
+def test_ci_also_runs_the_slow_learning_tests() -> None:
+    """pytest leaves out ``-m slow`` by default (pyproject.toml), so the learning runs would be
+    lost unless CI runs them in a step of their own."""
+    assert "-m 'not slow'" in (ROOT / "pyproject.toml").read_text()
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert any(line.startswith("python3 -m pytest") and "-m slow" in line for line in ci)
+
+
 def test_constraints_pin_torch() -> None:
     pins = (ROOT / "constraints.txt").read_text()
     assert re.search(r"^torch==\d+\.\d+\.\d+$", pins, flags=re.MULTILINE)

@@ -117,6 +117,7 @@ def test_resume_equals_uninterrupted_on_a_native_batched_env(tmp_path) -> None:
     assert strip(_rows(part / "progress.csv")) == strip(_rows(full / "progress.csv"))
 
 
+@pytest.mark.slow
 def test_the_loop_learns_with_the_true_reward_as_its_only_term(tmp_path) -> None:
     """The check users of GAIL libraries are told to make first: replace D's reward by the
     env's true reward; the same rollout / GAE / TRPO / critic machinery must then learn."""

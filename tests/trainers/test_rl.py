@@ -77,6 +77,7 @@ def test_invalid_config_is_rejected_before_writing(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_short_ppo_run_improves_on_the_true_reward(tmp_path):
     # minibatches of 128 (the preset uses 64) halve the update cost and still learn
     config = ExpertConfig.for_env("Pendulum-v1", algo="ppo", steps=40960, seed=0, eval_every=0,
