@@ -1,4 +1,4 @@
-"""Sub-linear kernel sums for CoR (``method="knn"``, issue 7): near field exact, far field expanded.
+"""Sub-linear kernel sums for CoR (``method="knn"``): near field exact, far field expanded.
 
 CoR's kernel-ratio form needs ``S(x) = sum_j K_a(x, y_j)`` over each demonstration set. The
 Student-t kernel has heavy tails: in 20-29 dimensions almost all of S comes from states that
@@ -65,7 +65,7 @@ import numpy as np
 import torch
 
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import (
+from mixgail.rewards.cor_exact import (
     FASTMATH_SOURCE,
     FusedLayout,
     compile_kernel,
@@ -406,7 +406,7 @@ def _query_kernel(dim: int) -> Any:
     """Compile (once per state dimension) the per-query near/far kernel.
 
     The near-field dot product is unrolled over the dimension (see
-    :func:`mixgail.rewards.constraint.unrolled_dot_source`); the cluster loops are plain.
+    :func:`mixgail.rewards.cor_exact.unrolled_dot_source`); the cluster loops are plain.
     """
     dot = unrolled_dot_source(dim, "x", "yt", "j")
     dot_w = unrolled_dot_source(dim, "x", "cross_w", "c")
