@@ -195,7 +195,7 @@ def run_size(env_id: str, pools: dict[str, np.ndarray], size: int, args: argpars
     # ---- knn
     rss0 = rss_mb()
     knn, build_s, _ = timed(lambda: ConstraintReward(expert, negative, method="knn", knn_probe=args.probe,
-                                                     knn_max_error=args.max_error))
+                                                     max_error=args.max_error))
     knn(queries[:64])
     values, wall, cpu = timed(knn, queries, repeats=3)
     torch.set_num_threads(1)

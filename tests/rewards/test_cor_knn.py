@@ -159,9 +159,9 @@ def test_empty_and_single_queries() -> None:
     [
         ({"method": "knn", "form": "pairwise"}, "kernel-ratio"),
         ({"method": "knn", "knn_probe": -1}, "knn_probe"),
-        ({"method": "knn", "knn_max_error": 0.0}, "knn_max_error"),
-        ({"method": "knn", "knn_max_error": 1.5}, "knn_max_error"),
-        ({"method": "knn", "knn_max_error": "0.01"}, "knn_max_error"),
+        ({"method": "knn", "max_error": 0.0}, "max_error"),
+        ({"method": "knn", "max_error": 1.5}, "max_error"),
+        ({"method": "knn", "max_error": "0.01"}, "max_error"),
         ({"method": "knn", "knn_clusters": 0}, "knn_clusters"),
     ],
 )
@@ -182,7 +182,7 @@ def test_saved_index_for_other_states_is_refused() -> None:
 def test_sharper_kernels_stay_within_the_bound() -> None:
     expert, negative, queries = _data(5)
     exact = ConstraintReward(expert, negative, alpha=10.0)(queries)
-    fixed = ConstraintReward(expert, negative, alpha=10.0, method="knn", knn_max_error=None)
+    fixed = ConstraintReward(expert, negative, alpha=10.0, method="knn", max_error=None)
     assert fixed.knn_probe == default_probe(10.0) > default_probe(1.0)  # without a budget
     calibrated = ConstraintReward(expert, negative, alpha=10.0, method="knn")
     assert calibrated.knn_probe >= default_probe(10.0)
@@ -226,7 +226,7 @@ def _driving(dim: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("budget", [0.01, 0.003])
 def test_calibrated_near_field_keeps_the_error_budget(data: tuple, budget: float) -> None:
     expert, negative, queries = data
-    knn = ConstraintReward(expert, negative, method="knn", knn_max_error=budget)
+    knn = ConstraintReward(expert, negative, method="knn", max_error=budget)
     assert knn.knn_calibration is not None and list(knn.knn_calibration)[-1] == knn.knn_probe
     assert knn.knn_calibration[knn.knn_probe] <= CALIBRATION_MARGIN * budget
     exact = ConstraintReward(expert, negative)(queries)
@@ -236,7 +236,7 @@ def test_calibrated_near_field_keeps_the_error_budget(data: tuple, budget: float
 def test_the_near_field_shrinks_as_the_budget_grows() -> None:
     expert, negative, _ = _driving()
     index = ConstraintReward(expert, negative, method="knn").state_dict()["knn_index"]
-    probes = [ConstraintReward(expert, negative, method="knn", knn_index=index, knn_max_error=budget).knn_probe
+    probes = [ConstraintReward(expert, negative, method="knn", knn_index=index, max_error=budget).knn_probe
               for budget in (0.001, 0.003, 0.01)]
     assert probes[0] > probes[1] > probes[2]
 
@@ -254,7 +254,7 @@ def test_choose_probe_takes_the_cheapest_within_target() -> None:
 
 def test_a_reloaded_index_keeps_its_near_field(monkeypatch: pytest.MonkeyPatch) -> None:
     expert, negative, queries = _clustered(1000, 50)
-    cor = ConstraintReward(expert, negative, method="knn", knn_max_error=0.02)
+    cor = ConstraintReward(expert, negative, method="knn", max_error=0.02)
     state = cor.state_dict()
 
     def no_calibration(*args: object, **kwargs: object) -> None:
@@ -262,11 +262,11 @@ def test_a_reloaded_index_keeps_its_near_field(monkeypatch: pytest.MonkeyPatch) 
 
     monkeypatch.setattr(constraint.ConstraintReward, "_default_knn_probe", no_calibration)
     again = ConstraintReward.from_state_dict(state)
-    assert (again.knn_probe, again.knn_max_error) == (cor.knn_probe, 0.02)
+    assert (again.knn_probe, again.max_error) == (cor.knn_probe, 0.02)
     np.testing.assert_array_equal(again(queries), cor(queries))
 
 
 def test_without_a_budget_the_probe_is_the_fixed_default() -> None:
     expert, negative, _ = _clustered(1000, 50)
-    cor = ConstraintReward(expert, negative, method="knn", knn_max_error=None)
+    cor = ConstraintReward(expert, negative, method="knn", max_error=None)
     assert cor.knn_probe == default_probe(1.0) and cor.knn_calibration is None

@@ -49,7 +49,7 @@ Methods:
     Sub-linear in the set size: :mod:`mixgail.rewards.cor_knn` (faiss k-means clusters; exact
     kernel terms over the states of the clusters nearest each query, which hold its nearest
     neighbours, plus a second-order far-field term for every other cluster). How many
-    clusters are summed exactly is chosen from the error budget ``knn_max_error`` (default
+    clusters are summed exactly is chosen from the error budget ``max_error`` (default
     0.01) on calibration queries; measured max |error| against exact stays within it
     (docs/cor.md). The index is built (and the near field chosen) once, in the
     constructor, and saved in :meth:`ConstraintReward.state_dict`.
@@ -86,8 +86,8 @@ from mixgail.rewards.cor_knn import ClusterIndex, default_probe
 FORMS = ("kernel-ratio", "pairwise", "nearest")
 METHODS = ("exact", "knn", "auto")
 
-DEFAULT_KNN_MAX_ERROR = 0.01
-"""knn's default budget of max |CoR error| against exact (``knn_max_error``, docs/cor.md)."""
+DEFAULT_MAX_ERROR = 0.01
+"""knn's default budget of max |CoR error| against exact (``max_error``, docs/cor.md)."""
 
 AUTO_KNN_MIN_STATES = 100_000
 """``method="auto"`` uses knn above this many demonstration states (expert + negative).
@@ -197,10 +197,10 @@ class ConstraintReward:
         knn_clusters: knn: clusters per set (default :func:`mixgail.rewards.cor_knn.default_clusters`).
         knn_probe: knn: clusters nearest each query whose states are summed exactly (0: none,
             the far field alone). Default: the smallest that keeps the error within
-            ``knn_max_error`` on calibration queries (:attr:`knn_calibration`); with
-            ``knn_max_error=None``, :func:`mixgail.rewards.cor_knn.default_probe` (2 up to
+            ``max_error`` on calibration queries (:attr:`knn_calibration`); with
+            ``max_error=None``, :func:`mixgail.rewards.cor_knn.default_probe` (2 up to
             alpha = 4).
-        knn_max_error: knn: the budget of max |CoR error| against exact (0 < budget < 1) from
+        max_error: knn: the budget of max |CoR error| against exact (0 < budget < 1) from
             which the near field is chosen when ``knn_probe`` is not given
             (:func:`mixgail.rewards.cor_knn.choose_probe`; docs/cor.md). A measured bound, not
             a proof.
@@ -227,7 +227,7 @@ class ConstraintReward:
         knn_clusters: int | None = None,
         knn_probe: int | None = None,
         knn_index: dict[str, Any] | None = None,
-        knn_max_error: float | None = DEFAULT_KNN_MAX_ERROR,
+        max_error: float | None = DEFAULT_MAX_ERROR,
     ) -> None:
         if not (isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha > 0):
             raise MixgailError(f"alpha must be a finite number > 0, got {alpha!r}")
@@ -269,9 +269,9 @@ class ConstraintReward:
                 torch.randint(len(self.negative), (n,), generator=gen),
             )
         self.seed = int(seed)
-        if knn_max_error is not None and not (isinstance(knn_max_error, (int, float)) and 0 < knn_max_error < 1):
-            raise MixgailError(f"knn_max_error must be a number in (0, 1) or None, got {knn_max_error!r}")
-        self.knn_max_error = None if knn_max_error is None else float(knn_max_error)
+        if max_error is not None and not (isinstance(max_error, (int, float)) and 0 < max_error < 1):
+            raise MixgailError(f"max_error must be a number in (0, 1) or None, got {max_error!r}")
+        self.max_error = None if max_error is None else float(max_error)
         if knn_probe is not None and not (isinstance(knn_probe, (int, np.integer)) and knn_probe >= 0):
             raise MixgailError(f"knn_probe must be an integer >= 0, got {knn_probe!r}")
         self.knn_calibration: dict[int, float] | None = None
@@ -318,7 +318,7 @@ class ConstraintReward:
             "state_mean": self.mean,
             "state_std": self.std,
             "knn_probe": self.knn_probe,
-            "knn_max_error": self.knn_max_error,
+            "max_error": self.max_error,
         }
         if self._knn is not None:
             state["knn_index"] = {name: index.state_dict() for name, index in self._knn.items()}
@@ -338,7 +338,7 @@ class ConstraintReward:
             state_std=state.get("state_std"),
             knn_probe=state.get("knn_probe"),
             knn_index=state.get("knn_index"),
-            knn_max_error=state.get("knn_max_error", DEFAULT_KNN_MAX_ERROR),
+            max_error=state.get("max_error", DEFAULT_MAX_ERROR),
         )
 
     # ------------------------------------------------------------------ internals
@@ -363,7 +363,7 @@ class ConstraintReward:
 
     def _default_knn_probe(self) -> int:
         """The near field when none is given: calibrated against the budget (knn with a
-        ``knn_max_error``), else :func:`mixgail.rewards.cor_knn.default_probe`."""
+        ``max_error``), else :func:`mixgail.rewards.cor_knn.default_probe`."""
         from mixgail.rewards.cor_knn import (  # lazy: cor_knn imports this module
             CALIBRATION_MARGIN,
             CALIBRATION_QUERIES,
@@ -373,7 +373,7 @@ class ConstraintReward:
             probe_candidates,
         )
 
-        if self._knn is None or self.knn_max_error is None:
+        if self._knn is None or self.max_error is None:
             return default_probe(self.alpha)
         names = ("expert", "negative")
         points = {name: self._demo(name).points.to(torch.float32).numpy() for name in names}
@@ -390,7 +390,7 @@ class ConstraintReward:
 
         clusters = max(index.num_clusters for index in self._knn.values())
         probe, self.knn_calibration = choose_probe(max_error_at, probe_candidates(clusters, self.alpha),
-                                                   CALIBRATION_MARGIN * self.knn_max_error)
+                                                   CALIBRATION_MARGIN * self.max_error)
         return probe
 
     def _evaluate(self, x: torch.Tensor) -> torch.Tensor:

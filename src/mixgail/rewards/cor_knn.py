@@ -28,7 +28,7 @@ splits the sum:
 * **Near field from the error budget.** How many clusters a query needs exactly depends on
   the data: on lumpy driving states the nearest ones matter, on well-separated Gaussian
   clusters the far field alone is within 1e-4 of exact. So the owner
-  (:class:`mixgail.rewards.constraint.ConstraintReward`, ``knn_max_error``) measures the
+  (:class:`mixgail.rewards.constraint.ConstraintReward`, ``max_error``) measures the
   error of each probe, smallest first (:func:`probe_candidates`, 0 = far field only), on
   :func:`calibration_queries` against exact sums, and keeps the first within
   :data:`CALIBRATION_MARGIN` of the budget (:func:`choose_probe`). A measured choice, not a
