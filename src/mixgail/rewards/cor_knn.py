@@ -1,4 +1,4 @@
-"""Sub-linear kernel sums for CoR (``method="knn"``, issue 7): near field exact, far field expanded.
+"""Sub-linear kernel sums for CoR (``method="knn"``): near field exact, far field expanded.
 
 CoR's kernel-ratio form needs ``S(x) = sum_j K_a(x, y_j)`` over each demonstration set. The
 Student-t kernel has heavy tails: in 20-29 dimensions almost all of S comes from states that
@@ -25,12 +25,23 @@ splits the sum:
   cluster and query). The correction factor is kept >= 0 and the term is capped at
   ``n_c f(max(|w| - R_c, 0)^2)``, the most the cluster's members can give.
 
+* **Near field from the error budget.** How many clusters a query needs exactly depends on
+  the data: on lumpy driving states the nearest ones matter, on well-separated Gaussian
+  clusters the far field alone is within 1e-4 of exact. So the owner
+  (:class:`mixgail.rewards.constraint.ConstraintReward`, ``max_error``) measures the
+  error of each probe, smallest first (:func:`probe_candidates`, 0 = far field only), on
+  :func:`calibration_queries` against exact sums, and keeps the first within
+  :data:`CALIBRATION_MARGIN` of the budget (:func:`choose_probe`). A measured choice, not a
+  proof: the per-cluster caps give a rigorous interval, but it is far too loose to size the
+  near field with (docs/cor.md).
+
 The plain "count times kernel at the centroid" far field (``tail="centroid"``) and no far
 field at all (``tail="none"``, plain truncation) are kept for the measurements.
 
 Cost per query and set: a row of 2C cross terms (``||x - mu_c||^2`` and ``x . m3_c``, 2Ck
 multiply-adds), three vectorised passes over the C clusters and ``probe * N / C`` exact
-pairs, instead of N pairs; all in one numba kernel (one parallel region per call). Sums are
+pairs (these are what a smaller near field saves: a query's clusters are read from memory,
+and queries in random clusters miss the cache on them), instead of N pairs; all in one numba kernel (one parallel region per call). Sums are
 formed relative to ``u_ref = min_c 1 + max(|w_c| - R_c, 0)^2 / a``, a lower bound of
 ``1 + d^2 / a`` over all states, so every term is <= 1 and the largest is not tiny: no
 overflow or underflow at any alpha or distance.
@@ -47,13 +58,14 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 import torch
 
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import (
+from mixgail.rewards.cor_exact import (
     FASTMATH_SOURCE,
     FusedLayout,
     compile_kernel,
@@ -77,6 +89,95 @@ def default_probe(alpha: float) -> int:
     if alpha <= 4.0:
         return 2
     return 8 if alpha <= 20.0 else 16
+
+
+CALIBRATION_QUERIES = 1024
+"""Sample queries on which the near field is chosen from the error budget (:func:`choose_probe`)."""
+CALIBRATION_MARGIN = 0.8
+"""The chosen near field keeps the calibration queries' max |CoR error| under this fraction of
+the budget: unseen queries (and more of them: the max grows with their number) have room
+left before they reach it (docs/cor.md, "Spending the error budget")."""
+OFF_DATA_SCALE = 3.0
+"""The off-data calibration queries reach this many standard deviations (per dimension) from
+the demonstrations (:func:`calibration_queries`)."""
+PROBE_STEPS = (0, 1, 2, 3, 4, 6, 8, 12, 16)
+"""Near fields (clusters summed exactly) tried first by calibration, smallest first."""
+
+
+def probe_candidates(num_clusters: int, alpha: float = 1.0) -> list[int]:
+    """Near fields calibration tries, smallest first: :data:`PROBE_STEPS`, then doubling,
+    ending with ``num_clusters`` (every cluster exact: no approximation left).
+
+    For sharp kernels (alpha > 4) none below :func:`default_probe`: their far field is
+    accurate only for clusters well away from the query, and calibration queries did not
+    find every place where a smaller near field fails (broad queries at alpha 10,
+    tests/rewards/test_cor_knn.py).
+    """
+    floor = 0 if alpha <= 4.0 else default_probe(alpha)
+    steps = [p for p in PROBE_STEPS if floor <= p < num_clusters] or [min(floor, num_clusters)]
+    while 0 < steps[-1] < num_clusters / 2:
+        steps.append(steps[-1] * 2)
+    return steps + [num_clusters] if steps[-1] < num_clusters else steps
+
+
+def choose_probe(max_error_at: Callable[[int], float], candidates: Sequence[int], target: float) -> tuple[int, dict[int, float]]:
+    """The smallest near field whose measured error is within ``target``.
+
+    Args:
+        max_error_at: probe -> max |CoR error| against exact on the calibration queries.
+        candidates: probes in increasing order (cost grows with the probe); the last one must
+            be exact (every cluster), so that some candidate always qualifies.
+        target: the error allowed on the calibration queries (budget x :data:`CALIBRATION_MARGIN`).
+
+    Returns:
+        (the chosen probe, {probe: measured error} for every candidate tried).
+    """
+    measured: dict[int, float] = {}
+    for probe in candidates:
+        measured[probe] = float(max_error_at(probe))
+        if measured[probe] <= target:
+            return probe, measured
+    return candidates[-1], measured
+
+
+def calibration_queries(sets: Sequence[tuple[ClusterIndex, np.ndarray]], num: int, seed: int) -> np.ndarray:
+    """Query states for calibrating the near field: ``(num, D)`` float32, standardised.
+
+    Policy states are unknown when the index is built; where they can be is known: on or next
+    to the demonstrations (a policy that imitates well; identical reset states), between the
+    two sets (one that does not yet) and off the data (an untrained one). So, in equal shares:
+    per set, points on the segment between a random state and another state of its own
+    cluster (a uniform fraction of the way, so some land next to or on a state); points on
+    segments between a state of one set and a state of the other; and states of either set
+    moved by normal noise of a uniform scale up to :data:`OFF_DATA_SCALE` standard deviations
+    of the data per dimension.
+
+    Args:
+        sets: ``(index, points (N, D))`` per demonstration set, the points those it indexes.
+        num: queries wanted.
+        seed: sampling seed.
+    """
+    rng = np.random.default_rng(seed)
+    share = num // (len(sets) + 2)
+    out = []
+    for index, points in sets:
+        pos = rng.integers(index.num_states, size=share)
+        cluster = np.searchsorted(index.offsets, pos, side="right") - 1
+        lo, size = index.offsets[cluster], np.diff(index.offsets)[cluster]
+        other = lo + (rng.random(share) * size).astype(np.int64)
+        out.append(_along(points[index.order[pos]], points[index.order[other]], rng))
+    union = np.concatenate([points for _, points in sets])
+    first, second = sets[0][1], sets[-1][1]
+    out.append(_along(first[rng.integers(len(first), size=share)], second[rng.integers(len(second), size=share)], rng))
+    rest = num - share * (len(sets) + 1)
+    scale = rng.uniform(0.0, OFF_DATA_SCALE, size=(rest, 1))
+    out.append(union[rng.integers(len(union), size=rest)] + scale * rng.normal(size=(rest, union.shape[1])))
+    return np.concatenate(out).astype(np.float32)
+
+
+def _along(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Points a uniform fraction of the way from each row of ``a`` to the same row of ``b``."""
+    return a + rng.random((len(a), 1)) * (b - a)
 
 
 def default_clusters(num_states: int) -> int:
@@ -213,6 +314,13 @@ class ClusterIndex:
 
     # ------------------------------------------------------------------ queries
     @property
+    def layout(self) -> FusedLayout:
+        """The set's states in its principal frame, in cluster order: a :class:`FusedLayout`,
+        so exact sums (:func:`mixgail.rewards.constraint.fused_kernel_sums`) run on it too."""
+        assert self._layout is not None  # set by build / from_state_dict
+        return self._layout
+
+    @property
     def num_clusters(self) -> int:
         return len(self.counts)
 
@@ -234,14 +342,15 @@ class ClusterIndex:
         Args:
             x: ``(Q, D)`` standardised queries.
             alpha: kernel sharpness a > 0.
-            probe: clusters nearest each query summed exactly (>= 1; all clusters: exact).
+            probe: clusters nearest each query summed exactly (0: the far field alone; all
+                clusters: exact).
             tail: far field: "second-order" (default), "centroid" (count * K(x, mu_c)) or
                 "none" (plain truncation to the near field).
         """
         if tail not in _TAIL_CODE:
             raise MixgailError(f"unknown knn tail {tail!r}; known: {', '.join(TAILS)}")
-        if probe < 1:
-            raise MixgailError(f"knn_probe must be >= 1, got {probe}")
+        if probe < 0:
+            raise MixgailError(f"knn_probe must be >= 0, got {probe}")
         x = np.ascontiguousarray(x, dtype=np.float32)
         if x.ndim != 2 or x.shape[1] != self.centroids.shape[1]:
             raise MixgailError(f"queries must be (Q, {self.centroids.shape[1]}), got {x.shape}")
@@ -297,7 +406,7 @@ def _query_kernel(dim: int) -> Any:
     """Compile (once per state dimension) the per-query near/far kernel.
 
     The near-field dot product is unrolled over the dimension (see
-    :func:`mixgail.rewards.constraint.unrolled_dot_source`); the cluster loops are plain.
+    :func:`mixgail.rewards.cor_exact.unrolled_dot_source`); the cluster loops are plain.
     """
     dot = unrolled_dot_source(dim, "x", "yt", "j")
     dot_w = unrolled_dot_source(dim, "x", "cross_w", "c")
@@ -335,12 +444,12 @@ def query(xs, xsq, cross_w, cross_b, yt, ysq, offsets, counts, spread, fourth, r
         # it stays a strict bound) and the probe nearest cluster means (insertion into a
         # short sorted list).
         u_ref = np.inf
-        sel = np.full(probe, -1, np.int64)
-        seld = np.full(probe, np.inf)
+        sel = np.full(max(probe, 1), -1, np.int64)
+        seld = np.full(max(probe, 1), np.inf)
         for c in range(num_c):
             u_ref = min(u_ref, np.float64(lbs[c]))
             w2 = np.float64(w2s[c])
-            if w2 < seld[probe - 1]:
+            if probe > 0 and w2 < seld[probe - 1]:
                 k = probe - 1
                 while k > 0 and seld[k - 1] > w2:
                     seld[k] = seld[k - 1]
