@@ -26,6 +26,8 @@ from mixgail.cli import main
         (["table1", "--set", "max_kl=-1"], "max-kl must be > 0"),
         (["table1", "--set", "seed=3"], "--set seed: set by --seeds, not by --set"),
         (["table1", "--set", "eta_schedule=constant"], "--set eta_schedule: the preset's methods differ in it"),
+        (["table1", "--paper", "--set", "cor_offset=0.5"],
+         "--set cor_offset=0.5 contradicts --paper (the paper's cor_offset is 0.0)"),
     ],
 )
 def test_bad_experiment_input(args, message, tmp_path, capsys) -> None:

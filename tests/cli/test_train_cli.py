@@ -145,6 +145,12 @@ def test_corrupt_and_missing_datasets(tmp_path: Path, capsys: pytest.CaptureFixt
         (("--negative", "x"), "gail", "10", "does not use negative"),
         (("--bc-epochs", "3"), "bc", "10", "--bc-epochs do(es) not apply to --algo bc"),
         (("--resume",), "bc", "10", "--resume is not supported for --algo bc"),
+        (("--paper", "--cor-offset", "0.5"), "mixgail", "10",
+         "--cor-offset 0.5 contradicts --paper (the paper's cor_offset is 0.0); drop one of them"),
+        (("--paper", "--reward-form", "logit"), "gail", "10", "--reward-form logit contradicts --paper"),
+        (("--paper", "--absorbing"), "gail", "10", "--absorbing True contradicts --paper"),
+        (("--paper", "--optimizer", "ppo"), "gail", "10", "--optimizer ppo contradicts --paper"),
+        (("--paper",), "bc", "10", "--paper sets the adversarial methods' settings; bc has none"),
     ],
 )
 def test_bad_options(
@@ -194,3 +200,18 @@ def test_gail_run_records_only_what_it_uses(tmp_path: Path, capsys: pytest.Captu
     assert not {"eta0", "eta_schedule", "eta_decay", "alpha", "cor_form", "cor_offset", "negative"} & set(config)
     assert config["steps"] == 300
     assert stdout.startswith("gail: 384 env steps")  # two iterations of 2 x 96 steps: what ran
+
+
+def test_paper_preset_pins_the_papers_settings(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path) -> None:
+    """--paper records the paper's settings, and agrees with options that restate them."""
+    import json
+
+    from mixgail.trainers.config import PAPER_SETTINGS
+
+    out = tmp_path / "gail"
+    code, _, err = run(capsys, *train_args(expert_path, out, "--paper", "--reward-form", "-logD", "--num-envs", "2",
+                                           "--rollout-steps", "96", "--eval-episodes", "2", algo="gail", steps="192"))
+    assert code == 0, err
+    config = json.loads((out / "config.json").read_text())
+    assert {k: config[k] for k in ("reward_form", "absorbing", "optimizer")} == {
+        k: PAPER_SETTINGS[k] for k in ("reward_form", "absorbing", "optimizer")}

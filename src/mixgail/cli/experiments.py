@@ -39,6 +39,7 @@ def experiment(
     pairs: int = typer.Option(0, "--pairs", help="GAIL's expert pairs, the base every data size scales from (default: the env's; 48798 = the paper's TORCS sizes)."),
     settings: list[str] = typer.Option([], "--set", help="KEY=VALUE: a training setting for every run (e.g. cor_method=knn, max_kl=0.02); repeatable."),
     force: bool = typer.Option(False, "--force", help="Delete and rerun the runs in --out made with other settings (refused without it)."),
+    paper: bool = typer.Option(False, "--paper", help="The paper's settings of the method for every run (see mixgail train --paper); a --set that contradicts them is refused."),
     quiet: bool = quiet_option(),
 ) -> None:
     """Run one of the paper's tables as a sweep and write its report."""
@@ -61,6 +62,10 @@ def experiment(
     check_output(out, "directory")  # reused, but never a file or a path under one
     chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
     overrides = parse_settings(settings, chosen)
+    if paper:
+        from mixgail.trainers.config import with_paper_settings
+
+        overrides = with_paper_settings(overrides, lambda key, value: f"--set {key}={value}")
     with claim_output(out, "directory"):
         result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None,
                                       workers=workers or None, show_progress=not quiet, force=force,

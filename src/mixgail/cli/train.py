@@ -200,6 +200,7 @@ def train(
         None, "--ppo-target-kl", help="PPO: stop a policy step above this approximate KL (default 0.05; 0: never)."
     ),
     label: str | None = typer.Option(None, "--label", help="The method's name in `mixgail report` (default: the algo)."),
+    paper: bool = typer.Option(False, "--paper", help="The paper's settings of the method (-logD, no absorbing state, CoR in (0, 1), TRPO); contradicting options are refused."),
     quiet: bool = quiet_option(),
 ) -> None:
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
@@ -212,11 +213,18 @@ def train(
         "optimizer": optimizer, "max_kl": max_kl, "ppo_lr": ppo_lr, "ppo_epochs": ppo_epochs,
         "ppo_minibatch": ppo_minibatch, "ppo_clip": ppo_clip, "ppo_target_kl": ppo_target_kl,
     }  # fmt: skip
+    extra = {k: v for k, v in extra.items() if v is not None}
+    if paper:
+        if algo == "bc":
+            raise MixgailError("--paper sets the adversarial methods' settings; bc has none of them")
+        from mixgail.trainers.config import with_paper_settings
+
+        extra = with_paper_settings(extra, lambda key, value: f"--{key.replace('_', '-')} {value}")
     run_training(
         TrainOptions(
             algo=algo, env=env, expert=expert, negative=negative, eta0=eta0,
             eta_schedule=eta_schedule, eta_decay=eta_decay, alpha=alpha, bc_epochs=bc_epochs,
             steps=steps, seed=seed, out=out, resume=resume, force=force, quiet=quiet,
-            extra=tuple((k, v) for k, v in extra.items() if v is not None),
+            extra=tuple(extra.items()),
         )  # fmt: skip
     )

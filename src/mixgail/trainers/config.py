@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 from mixgail.algos.eta import validate_eta
@@ -34,6 +35,35 @@ UNUSED_OPTIMIZER_FIELDS = {
 }
 """Fields a policy optimiser does not read (the other optimisers' settings): left out of its
 run's config.json like ``UNUSED_FIELDS``, and refused when changed from their defaults."""
+
+
+PAPER_SETTINGS: dict[str, Any] = {
+    "reward_form": "-logD",     # the paper's GAIL reward (eq. 10)
+    "absorbing": False,         # episode ends as the paper's GAIL treats them
+    "cor_form": "kernel-ratio",  # CoR as reconstructed in docs/cor.md (the paper's equation is lost)
+    "cor_offset": 0.0,          # CoR in (0, 1), uncentred
+    "optimizer": "trpo",        # Algorithm 1's policy step
+}
+"""The paper's settings of the method (``--paper``): they stay reproducible one option away
+whatever the defaults become (docs/rewards.md). Settings the paper leaves open (network sizes,
+learning rates, the KL bound, alpha) are not part of it."""
+
+
+def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], str]) -> dict[str, Any]:
+    """``settings`` with :data:`PAPER_SETTINGS` added.
+
+    Args:
+        settings: config fields given by the user.
+        option: (field name, value) -> how the user wrote it (for the error message).
+
+    Raises:
+        MixgailError: a given setting contradicts the paper's.
+    """
+    for key, paper in PAPER_SETTINGS.items():
+        if key in settings and settings[key] != paper:
+            raise MixgailError(f"{option(key, settings[key])} contradicts --paper (the paper's {key} is "
+                               f"{paper!r}); drop one of them")
+    return {**settings, **PAPER_SETTINGS}
 
 
 @dataclass
