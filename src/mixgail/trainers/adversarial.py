@@ -36,7 +36,6 @@ import torch
 from mixgail.algos.bc import bc_pretrain
 from mixgail.algos.critic_fit import fit_critic
 from mixgail.algos.eta import next_eta
-from mixgail.algos.policy_optimizer import TRPOOptimizer
 from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
@@ -164,8 +163,6 @@ class AdversarialTrainer:
         self.disc.set_state_stats(_t(demo_states.mean(0)), _t(demo_states.std(0)))
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr)
         self.policy_optimizer = make_policy_optimizer(config, self.policy.actor)
-        # The TRPO settings under their earlier name (None with another optimiser).
-        self.trpo = self.policy_optimizer.config if isinstance(self.policy_optimizer, TRPOOptimizer) else None
 
         # Demonstrations in the forms the loop consumes.
         self.expert_obs = _t(expert.obs)
