@@ -304,18 +304,11 @@ def _run_local(specs: Sequence[RunSpec], workers: int | None, address: str | Non
 
 
 def _run_ray(specs: Sequence[RunSpec], workers: int | None, address: str | None, progress: _Progress):
-    try:
-        import ray
-    except ImportError:
-        raise MixgailError("the ray backend needs Ray: python3 -m pip install -c constraints.txt 'ray[default]'") from None
-    started_here = not ray.is_initialized()
-    if started_here:
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
-        if address:
-            kwargs["address"] = address
-        elif workers:
-            kwargs["num_cpus"] = workers
-        ray.init(**kwargs)
+    from mixgail.ray_cluster import connect, import_ray
+
+    ray = import_ray()
+    # An address is probed first (bounded): a dead head is one line, not a hang.
+    started_here = connect(address, num_cpus=workers)
     remote = ray.remote(num_cpus=1)(_ray_entry)
     attempts = {s.run_dir: 1 for s in specs}
     by_dir = {s.run_dir: s for s in specs}
