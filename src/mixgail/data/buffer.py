@@ -153,3 +153,59 @@ class RolloutBatch:
         for key, values in self.episode_info.items():
             stats[f"{prefix}ep_{key}"] = mean(values)
         return stats
+
+
+def concatenate_envs(batches: list[RolloutBatch]) -> RolloutBatch:
+    """Batches of the same T from disjoint sub-envs, side by side: ``(T, B_0 + B_1 + ..., ...)``.
+
+    ``batches[w]`` holds the sub-envs that come after those of ``batches[:w]``, so sub-env b of
+    batch w becomes column ``sum(B_0..B_{w-1}) + b``; this is how rollout workers' batches become
+    the learner's batch, always in worker order (docs/scaling.md). The finished episodes follow
+    the same order (batch 0's in the order they finished, then batch 1's, ...), with
+    ``episode_env_index`` shifted to the new columns; an ``episode_info`` key that some batch
+    lacks is NaN for that batch's episodes. Arrays are copied: the result owns its memory.
+
+    Raises:
+        MixgailError: no batch, different T, reward terms, or recorded info keys.
+    """
+    if not batches:
+        raise MixgailError("concatenate_envs needs at least one batch")
+    steps = {b.num_steps for b in batches}
+    if len(steps) != 1:
+        raise MixgailError(f"batches of different lengths T cannot be put side by side: {sorted(steps)}")
+    for name in ("rewards", "obs_info", "step_info"):
+        keys = {tuple(sorted(getattr(b, name))) for b in batches}
+        if len(keys) != 1:
+            raise MixgailError(f"batches with different {name} keys: {sorted(keys)}")
+    offsets = np.cumsum([0] + [b.num_envs for b in batches[:-1]])
+
+    def side_by_side(arrays: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate(arrays, axis=1)
+
+    def one_after_another(arrays: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate(arrays, axis=0)
+
+    info_keys = sorted({k for b in batches for k in b.episode_info})
+    return RolloutBatch(
+        obs=side_by_side([b.obs for b in batches]),
+        actions=side_by_side([b.actions for b in batches]),
+        env_actions=side_by_side([b.env_actions for b in batches]),
+        log_probs=side_by_side([b.log_probs for b in batches]),
+        rewards={k: side_by_side([b.rewards[k] for b in batches]) for k in batches[0].rewards},
+        terminated=side_by_side([b.terminated for b in batches]),
+        truncated=side_by_side([b.truncated for b in batches]),
+        next_obs=side_by_side([b.next_obs for b in batches]),
+        episode_returns=one_after_another([b.episode_returns for b in batches]),
+        episode_lengths=one_after_another([b.episode_lengths for b in batches]),
+        episode_env_index=one_after_another(
+            [b.episode_env_index + offset for b, offset in zip(batches, offsets)]
+        ).astype(np.int64),
+        episode_info={
+            k: one_after_another(
+                [b.episode_info.get(k, np.full(len(b.episode_returns), np.nan)) for b in batches]
+            ).astype(np.float64)
+            for k in info_keys
+        },
+        obs_info={k: side_by_side([b.obs_info[k] for b in batches]) for k in batches[0].obs_info},
+        step_info={k: side_by_side([b.step_info[k] for b in batches]) for k in batches[0].step_info},
+    )
