@@ -174,7 +174,7 @@ def test_options_dataclass_lists_every_option() -> None:
 
     names = {f.name for f in dataclasses.fields(TrainOptions)}
     assert names == {"algo", "env", "expert", "negative", "eta0", "eta_schedule", "eta_decay", "alpha",
-                     "bc_epochs", "steps", "seed", "out", "resume", "force", "quiet", "extra"}  # fmt: skip
+                     "bc_epochs", "steps", "seed", "out", "resume", "force", "quiet", "extra", "address"}  # fmt: skip
 
 
 def test_further_config_options_reach_the_config_and_are_checked(tmp_path, capsys) -> None:

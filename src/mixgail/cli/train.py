@@ -24,6 +24,15 @@ from mixgail.outputs import claim_output
 TRAIN_ALGOS = ("gail", "mixgail", "mixgail-gradient", "bc")
 
 
+_OPTION_OF_FIELD = {"torch_threads": "--threads", "rollout_backend": "--backend"}
+"""Config fields whose option is not ``--`` + the field's name with dashes."""
+
+
+def _option(field: str) -> str:
+    """The command-line option that sets AdversarialConfig field ``field``."""
+    return _OPTION_OF_FIELD.get(field, "--" + field.replace("_", "-"))
+
+
 @dataclass(frozen=True)
 class TrainOptions:
     """The parsed command line of ``mixgail train`` (None: not given, the method's default)."""
@@ -45,6 +54,21 @@ class TrainOptions:
     quiet: bool = False
     extra: tuple[tuple[str, object], ...] = ()
     """Further AdversarialConfig fields given on the command line (name, value)."""
+    address: str | None = None
+    """--address: the Ray cluster of --backend ray's rollout workers."""
+
+    def _validate_workers(self) -> None:
+        """--rollout-workers N >= 1; --backend and --address only with it (and --address only on ray)."""
+        extra = dict(self.extra)
+        workers, backend = extra.get("rollout_workers"), extra.get("rollout_backend")
+        if workers is not None and workers < 1:
+            raise MixgailError(f"--rollout-workers must be >= 1, got {workers} (leave it out for none: "
+                               "the learner then steps the envs itself)")
+        if backend is not None and workers is None:
+            raise MixgailError("--backend places rollout workers; give --rollout-workers N with it")
+        if self.address and backend != "ray":
+            raise MixgailError("--address is the Ray cluster of --backend ray; give --backend ray "
+                               "--rollout-workers N with it")
 
     def validate(self) -> None:
         """Checks that need no file or env (one-line MixgailError each)."""
@@ -64,6 +88,7 @@ class TrainOptions:
             raise MixgailError(f"--eta-decay must be in (0, 1], got {self.eta_decay}")
         if self.bc_epochs is not None and self.bc_epochs < 0:
             raise MixgailError(f"--bc-epochs must be >= 0, got {self.bc_epochs}")
+        self._validate_workers()
         if self.algo == "bc":
             given = [name for name, value in (
                 ("--negative", self.negative), ("--eta0", self.eta0), ("--eta-schedule", self.eta_schedule),
@@ -75,9 +100,9 @@ class TrainOptions:
                 )
             if self.resume:
                 raise MixgailError("--resume is not supported for --algo bc (rerun it with --force)")
-            if self.extra:
-                names = ", ".join("--" + k.replace("_", "-") for k, _ in self.extra)
-                raise MixgailError(f"{names} do(es) not apply to --algo bc")
+            if self.extra or self.address:
+                names = [_option(k) for k, _ in self.extra] + (["--address"] if self.address else [])
+                raise MixgailError(f"{', '.join(names)} do(es) not apply to --algo bc")
         elif self.algo == "gail" and self.negative is not None:
             raise MixgailError("--algo gail does not use negative demonstrations (drop --negative)")
 
@@ -133,6 +158,13 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
     load_demonstrations(options.expert, env=env_id, label="expert")
     if options.negative is not None:
         load_demonstrations(options.negative, env=env_id, label="negative")
+    if config.rollout_workers and config.rollout_backend == "ray":
+        # Before --force deletes anything: Ray is there and the cluster answers (bounded).
+        from mixgail.ray_cluster import import_ray, probe
+
+        import_ray()
+        if options.address:
+            probe(options.address)
     checkpoint, kind = options.out / CHECKPOINT_FILE, CHECKPOINT_KIND
     with _claim(options, checkpoint=CHECKPOINT_FILE):
         done = checkpoint_env_steps(checkpoint, kind) if options.resume else None
@@ -141,7 +173,8 @@ def _run_adversarial(options: TrainOptions, env_id: str) -> None:
             return
         with report_interrupt(options.out, checkpoint, kind), \
                 console_progress(options.steps, options.algo, options.quiet) as progress:
-            last = train_adversarial(config, options.out, resume=options.resume, progress=progress) or {}
+            last = train_adversarial(config, options.out, resume=options.resume, progress=progress,
+                                     ray_address=options.address) or {}
     if "eval_return" in last:
         typer.echo(
             f"{options.algo}: {int(last.get('env_steps', options.steps))} env steps, eval return {last['eval_return']:.4g}, "
@@ -187,6 +220,16 @@ def train(
         None, "--checkpoint-every", help="Write the resumable checkpoint.pt every this many iterations (default 10)."
     ),
     threads: int | None = typer.Option(None, "--threads", help="torch threads for this run."),
+    rollout_workers: int | None = typer.Option(
+        None, "--rollout-workers",
+        help="Step the envs in N worker processes (or Ray actors), --num-envs split over them (docs/scaling.md).",
+    ),
+    backend: str | None = typer.Option(
+        None, "--backend", help="Where rollout workers run: local (processes here, default) | ray (a Ray cluster)."
+    ),
+    address: str | None = typer.Option(
+        None, "--address", help="--backend ray: the cluster's HOST:PORT (default: RAY_ADDRESS, else Ray on this machine)."
+    ),
     gamma: float | None = typer.Option(None, "--gamma", help="Discount of every reward term."),
     optimizer: str | None = typer.Option(
         None, "--optimizer", help="Policy optimiser: trpo (default, the paper's) | ppo."
@@ -210,6 +253,7 @@ def train(
         "rollout_steps": rollout_steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
         "checkpoint_every": checkpoint_every,
         "torch_threads": threads, "label": label, "gamma": gamma,
+        "rollout_workers": rollout_workers, "rollout_backend": backend,
         "optimizer": optimizer, "max_kl": max_kl, "ppo_lr": ppo_lr, "ppo_epochs": ppo_epochs,
         "ppo_minibatch": ppo_minibatch, "ppo_clip": ppo_clip, "ppo_target_kl": ppo_target_kl,
     }  # fmt: skip
@@ -225,6 +269,6 @@ def train(
             algo=algo, env=env, expert=expert, negative=negative, eta0=eta0,
             eta_schedule=eta_schedule, eta_decay=eta_decay, alpha=alpha, bc_epochs=bc_epochs,
             steps=steps, seed=seed, out=out, resume=resume, force=force, quiet=quiet,
-            extra=tuple(extra.items()),
+            extra=tuple(extra.items()), address=address,
         )  # fmt: skip
     )

@@ -16,6 +16,10 @@ The methods differ only in their reward terms and discriminator loss:
 
 The policy step is the run's :class:`mixgail.algos.policy_optimizer.PolicyOptimizer`
 (``config.optimizer``: trpo, the paper's, or ppo); it sees the combined advantage only.
+
+The rollout comes from the learner's own vector env or, with ``config.rollout_workers = N``,
+from N rollout workers (local processes or Ray actors) that get the weights every iteration
+(:mod:`mixgail.trainers.rollouts`, docs/scaling.md); everything after the rollout runs here.
 """
 
 from __future__ import annotations
@@ -39,7 +43,6 @@ from mixgail.algos.eta import next_eta
 from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
-from mixgail.data.rollout import RolloutState, collect_rollout
 from mixgail.envs.make import EnvSource, canonical_env_id, check_env_source, make_vec_env
 from mixgail.errors import MixgailError
 from mixgail.evaluation import EvalProtocol, eval_protocol, evaluate
@@ -59,6 +62,7 @@ from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
 from mixgail.trainers.common import combine_advantages, head_advantages, policy_inputs
 from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.optimizers import make_policy_optimizer
+from mixgail.trainers.rollouts import make_rollouts
 from mixgail.trainers.scaling import score_reference_for_run
 
 CHECKPOINT_KIND = "adversarial-run"
@@ -101,6 +105,12 @@ class AdversarialTrainer:
             the env it makes. Default: ``config.env`` with ``config.env_kwargs``.
         progress: a sink given every logged row (e.g. :class:`mixgail.progress.ConsoleProgress`);
             None (the default) keeps the run quiet.
+        ray_address: with ``config.rollout_workers`` on the ray backend: the cluster's
+            ``HOST:PORT`` (default: ``RAY_ADDRESS``, a connection this process already holds, or
+            a Ray instance started on this machine).
+
+    A trainer with rollout workers holds their processes (or actors) until :meth:`close`, which
+    also runs when the trainer is garbage-collected or the interpreter exits.
     """
 
     def __init__(
@@ -111,6 +121,7 @@ class AdversarialTrainer:
         out_dir: str | os.PathLike | None = None,
         env: EnvSource | None = None,
         progress: Callable[[dict[str, Any]], None] | None = None,
+        ray_address: str | None = None,
     ) -> None:
         config.validate()
         self.progress = progress
@@ -145,12 +156,23 @@ class AdversarialTrainer:
 
         torch.set_num_threads(config.torch_threads)
         seed_everything(config.seed)
-        self.env = make_vec_env(self.env_source, config.num_envs, **self._env_kwargs)
-        check_fits_env(expert, self.env, where="expert dataset")
-        if self.negative is not None:
-            check_fits_env(self.negative, self.env, where="negative dataset")
+        self.rollouts = make_rollouts(
+            self.env_source, config.num_envs, self._env_kwargs, config.seed, config.rollout_workers,
+            config.rollout_backend, ray_address,
+        )
+        try:
+            self._build_learner(config, expert)
+        except BaseException:
+            self.rollouts.close()  # rollout workers do not outlive a trainer that failed to start
+            raise
 
-        obs_space, act_space = self.env.single_observation_space, self.env.single_action_space
+    def _build_learner(self, config: AdversarialConfig, expert: Demonstrations) -> None:
+        """Everything after the rollouts: networks, demonstrations, loop state, protocol."""
+        check_fits_env(expert, self.rollouts, where="expert dataset")
+        if self.negative is not None:
+            check_fits_env(self.negative, self.rollouts, where="negative dataset")
+
+        obs_space, act_space = self.rollouts.single_observation_space, self.rollouts.single_action_space
         self.policy = Policy.for_env(
             config.env, obs_space, act_space, hidden=config.policy_hidden, log_std_init=config.log_std_init
         )
@@ -189,7 +211,7 @@ class AdversarialTrainer:
         self.prev_initial_values: dict[str, float] | None = None
         self.disc_gen = torch.Generator().manual_seed(config.seed + 1)
         self.critic_gen = torch.Generator().manual_seed(config.seed + 2)
-        self.rollout = RolloutState.start(self.env, seed=config.seed)
+        self.rollouts.start(config.seed, self.policy)
         # Initial states s0 for the conditional eta rule (eqs. 12-13): first observations of a
         # fixed set of episodes (reset only; the env is stepped in the rollout alone).
         self.initial_obs = self._initial_observations(64)
@@ -201,6 +223,12 @@ class AdversarialTrainer:
         self.score_reference = score_reference_for_run(expert, self.protocol, config.env_kwargs, where=config.expert)
         self.logger: RunLogger | None = None
         self.elapsed = 0.0
+
+    def close(self) -> None:
+        """End the rollout workers, if any (their envs and simulators with them); the trainer
+        cannot iterate afterwards. The own env is left to the garbage collector, as it always was."""
+        if self.config.rollout_workers:
+            self.rollouts.close()
 
     # ------------------------------------------------------------------ the loop
     def train(self) -> dict[str, float]:
@@ -237,7 +265,7 @@ class AdversarialTrainer:
         """One iteration of Algorithm 1; returns its flat stats dict."""
         cfg = self.config
         clock = _PhaseClock()
-        batch = collect_rollout(self.env, self.policy, cfg.rollout_steps, self.rollout)
+        batch, rollout_stats = self.rollouts.collect(self.policy, cfg.rollout_steps)
         clock.lap("rollout")
         self.env_steps += batch.size
         self.iteration += 1
@@ -251,6 +279,7 @@ class AdversarialTrainer:
         policy_actions = _t(self.policy.to_actor(flat.env_actions)).clamp(-1, 1)
 
         stats = batch.episode_stats()
+        stats.update(rollout_stats)
         terminated = torch.as_tensor(flat.terminated) if cfg.absorbing else None  # DAC only
         stats.update(self.update_discriminator(obs, policy_actions, terminated))  # line 3: D_i -> D_{i+1}
         clock.lap("discriminator")
@@ -294,13 +323,15 @@ class AdversarialTrainer:
 
     @property
     def _env_has_state(self) -> bool:
-        return hasattr(self.env, "get_state") and hasattr(self.env, "set_state")
+        return self.rollouts.has_env_state
 
     def _reset_env_at_checkpoint(self) -> None:
-        generator = self.rollout.generator
-        env_steps = self.rollout.env_steps
-        self.rollout = RolloutState.start(self.env, seed=self.config.seed + 7919 * self.iteration, generator=generator)
-        self.rollout.env_steps = env_steps
+        self.rollouts.restart(self._checkpoint_reset_seed)
+
+    @property
+    def _checkpoint_reset_seed(self) -> int:
+        """The seed the envs are reset with at the checkpoint of the current iteration."""
+        return self.config.seed + 7919 * self.iteration
 
     # ------------------------------------------------------------------ the steps
     def update_discriminator(
@@ -457,7 +488,6 @@ class AdversarialTrainer:
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue the run bit-for-bit (weights-only loadable)."""
-        env_state = self.env.get_state() if self._env_has_state else None
         return {
             "kind": CHECKPOINT_KIND,
             "config": self.config.to_dict(),
@@ -476,14 +506,9 @@ class AdversarialTrainer:
             "rng": get_rng_state(),
             "disc_gen": self.disc_gen.get_state(),
             "critic_gen": self.critic_gen.get_state(),
-            "rollout": {
-                "obs": _t(self.rollout.obs),
-                "episode_return": torch.as_tensor(self.rollout.episode_return),
-                "episode_length": torch.as_tensor(self.rollout.episode_length),
-                "generator": self.rollout.generator.get_state() if self.rollout.generator is not None else None,
-                "env_steps": self.rollout.env_steps,
-            },
-            "env_state": env_state,
+            # The rollout's state: "rollout" and "env_state" for the own env, one entry per
+            # worker in "rollout_workers" with rollout workers (trainers/rollouts.py).
+            **self.rollouts.state_dict(),
             # CoR's standardisation and, for method knn, its cluster index: built once per run.
             "cor": self.cor.state_dict() if self.cor is not None else None,
         }
@@ -507,19 +532,8 @@ class AdversarialTrainer:
         set_rng_state(state["rng"])
         self.disc_gen.set_state(state["disc_gen"])
         self.critic_gen.set_state(state["critic_gen"])
-        roll = state["rollout"]
-        self.rollout.obs = roll["obs"].numpy().copy()
-        self.rollout.episode_return = roll["episode_return"].numpy().copy()
-        self.rollout.episode_length = roll["episode_length"].numpy().copy()
-        if roll["generator"] is not None and self.rollout.generator is not None:
-            self.rollout.generator.set_state(roll["generator"])
-        self.rollout.env_steps = int(roll["env_steps"])
-        if state.get("env_state") is not None:
-            if not self._env_has_state:
-                raise MixgailError("the checkpoint holds an env state but this env cannot restore one")
-            self.env.set_state(state["env_state"])
-        else:  # the env was reset at the checkpoint (see iterate); do the same reset again
-            self.env.reset(seed=self.config.seed + 7919 * self.iteration)
+        # An env without a snapshot was reset at the checkpoint (see iterate): the same reset again.
+        self.rollouts.load_state_dict(state, reset_seed=self._checkpoint_reset_seed)
 
     def save_checkpoint(self) -> None:
         if self.out_dir is not None:
@@ -534,7 +548,10 @@ class AdversarialTrainer:
             raise MixgailError(f"nothing to resume: {path} does not exist")
         state = load_checkpoint(path, kind=CHECKPOINT_KIND)
         saved = AdversarialConfig.from_dict(state["config"])
-        if saved.to_dict() != {**self.config.to_dict(), "steps": saved.steps}:
+        # The budget may grow, and the backend may change: a run's result depends on its seed and
+        # number of workers, not on where they run (docs/scaling.md).
+        same = {"steps": saved.steps, "rollout_backend": saved.rollout_backend}
+        if saved.to_dict() != {**self.config.to_dict(), **same}:
             raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
         self.load_state_dict(state)
         _truncate_progress(self.out_dir / "progress.csv", self.env_steps)
@@ -578,9 +595,11 @@ def train_adversarial(
     out_dir: str | os.PathLike,
     resume: bool = False,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    ray_address: str | None = None,
 ) -> dict[str, float]:
     """Load the datasets named in ``config`` and run (or resume) the method into ``out_dir``;
-    ``progress`` is given every logged row (see :class:`AdversarialTrainer`)."""
+    ``progress`` is given every logged row, ``ray_address`` places Ray rollout workers (see
+    :class:`AdversarialTrainer`). Rollout workers end with the call, however it ends."""
     from mixgail.data.demonstrations import load_demonstrations
 
     if not config.expert:
@@ -589,7 +608,10 @@ def train_adversarial(
         raise MixgailError(f"{config.algo} needs a negative dataset (--negative PATH)")
     expert = load_demonstrations(config.expert, env=config.env, label="expert")
     negative = load_demonstrations(config.negative, env=config.env, label="negative") if config.uses_negative else None
-    trainer = AdversarialTrainer(config, expert, negative, out_dir, progress=progress)
-    if resume:
-        trainer.resume()
-    return trainer.train()
+    trainer = AdversarialTrainer(config, expert, negative, out_dir, progress=progress, ray_address=ray_address)
+    try:
+        if resume:
+            trainer.resume()
+        return trainer.train()
+    finally:
+        trainer.close()

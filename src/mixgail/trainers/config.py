@@ -170,6 +170,11 @@ class AdversarialConfig:
     """Write a resumable checkpoint every this many iterations."""
     torch_threads: int = 1
     """torch.set_num_threads for this run (1 per worker in sweeps)."""
+    rollout_workers: int = 0
+    """Processes that step the envs, num_envs split over them (0: the learner steps them itself;
+    docs/scaling.md). The result depends on the seed and this number, not on the backend."""
+    rollout_backend: str = "local"
+    """Where rollout workers run: local (processes on this machine) | ray (actors on a Ray cluster)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the env constructor."""
     expert: str = ""
@@ -218,7 +223,24 @@ class AdversarialConfig:
                 raise MixgailError(f"{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
         if not (0 < self.gamma <= 1 and 0 <= self.lam <= 1):
             raise MixgailError("gamma must be in (0, 1] and lam in [0, 1]")
+        self._validate_rollout_workers()
         self._validate_optimizer()
+
+    def _validate_rollout_workers(self) -> None:
+        """0 (none) or 1..num_envs workers (each steps at least one sub-env), and a known backend."""
+        from mixgail.data.worker_pool import BACKENDS
+
+        workers = self.rollout_workers
+        if not isinstance(workers, int) or isinstance(workers, bool) or workers < 0:
+            raise MixgailError(f"rollout-workers must be an integer >= 1 (or 0: none), got {workers!r}")
+        if workers > self.num_envs:
+            raise MixgailError(
+                f"rollout-workers {workers} exceeds num-envs {self.num_envs}: each worker steps at least one "
+                f"sub-env (the {self.num_envs} split over the workers); use at most {self.num_envs} workers "
+                "or more envs"
+            )
+        if self.rollout_backend not in BACKENDS:
+            raise MixgailError(f"unknown rollout backend {self.rollout_backend!r}; known: {', '.join(BACKENDS)}")
 
     def _validate_optimizer(self) -> None:
         """The optimiser's name, every optimiser's settings (types and ranges), and the other
