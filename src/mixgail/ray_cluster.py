@@ -51,13 +51,14 @@ def _host_port(address: str) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
-def probe(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+def probe(address: str, timeout: float | None = None) -> None:
     """Raise a one-line MixgailError unless a gRPC server answers at ``address`` within
-    ``timeout`` seconds per step (``auto`` and ``local`` are left to Ray, which answers those at
-    once)."""
+    ``timeout`` seconds per step (default :data:`CONNECT_TIMEOUT_S`; ``auto`` and ``local`` are
+    left to Ray, which answers those at once)."""
     target = _host_port(address)
     if target is None:
         return
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
     try:
         with socket.create_connection(target, timeout=timeout) as sock:
             sock.settimeout(timeout)

@@ -7,9 +7,11 @@ order whatever order the workers finish in:
 - ``call(method, *args)``: every worker runs ``RolloutWorker.method(*args)``, all at once;
 - ``call_each(method, args)``: worker w runs it with ``args[w]``.
 
-``backend="local"`` (:class:`LocalWorkerPool`): one spawned process per worker on this machine
-(a clean interpreter: no forked torch or numba state), worker w pinned to the w-th CPU this
-process may use. ``backend="ray"`` (:class:`RayWorkerPool`): one Ray actor per worker (one CPU
+``backend="local"`` (:class:`LocalWorkerPool`): one process per worker on this machine, worker w
+pinned to the w-th CPU this process may use. The processes come from multiprocessing's fork
+server, which imports this module once and forks each worker from that clean state (no torch
+threads or numba state of the learner's are forked, and a worker starts in milliseconds
+instead of the seconds an interpreter takes to import torch). ``backend="ray"`` (:class:`RayWorkerPool`): one Ray actor per worker (one CPU
 each), spread over the cluster's nodes; the weights go into Ray's object store once per call
 (``ray.put``) and every actor reads them from there. The workers of one machine are numbered
 to get a CPU each.
@@ -17,6 +19,10 @@ to get a CPU each.
 Errors: a :class:`MixgailError` in a worker (a bad env setting, TORCS missing) is raised in the
 learner as one line naming the worker; any other exception keeps the worker's traceback (a
 bug). A worker that dies is a MixgailError too.
+
+A call that does not complete (Ctrl-C while the learner waits, a worker that died) closes the
+pool: the workers' state would no longer match the learner's, so no later call may use them
+(the run resumes from its checkpoint instead).
 
 Shutdown: :meth:`close` (also run when the pool is garbage-collected and at interpreter exit)
 asks every worker to close its env, waits a bounded time, then terminates what is left. A
@@ -159,12 +165,19 @@ class LocalWorkerPool:
         for spec in specs:
             try:
                 pickle.dumps(spec)
-            except Exception as exc:
+                importable = isinstance(spec.env, str) or getattr(spec.env, "__module__", "__main__") != "__main__"
+            except Exception:
+                importable = False
+            if not importable:
                 raise MixgailError(
-                    f"local rollout workers need an env id or a picklable env callable (a module-level "
-                    f"function), got {spec.env!r} ({type(exc).__name__}); --backend ray pickles lambdas too"
-                ) from None
-        ctx = mp.get_context("spawn")
+                    f"local rollout workers import the env callable by name: give an env id or a function "
+                    f"defined in a module (not a lambda, not __main__), got {spec.env!r}; --backend ray ships any callable"
+                )
+        if "forkserver" in mp.get_all_start_methods():
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload([__name__])
+        else:
+            ctx = mp.get_context("spawn")
         self.num_workers = len(specs)
         self._procs: list[Any] = []
         self._conns: list[Any] = []
@@ -200,13 +213,19 @@ class LocalWorkerPool:
     def call_each(self, method: str, args: Sequence[tuple[Any, ...]]) -> list[Any]:
         if not self._finalizer.alive:
             raise MixgailError("the rollout workers have been closed")
-        for conn, a in zip(self._conns, args):
-            try:
-                conn.send_bytes(pickle.dumps((method, tuple(a)), protocol=pickle.HIGHEST_PROTOCOL))
-            except (BrokenPipeError, OSError):
-                pass  # reported below, with its exit code
-        # Every reply is read before anything is raised: the pipes stay in step.
-        replies = [self._receive(w) for w in range(self.num_workers)]
+        try:
+            for conn, a in zip(self._conns, args):
+                try:
+                    conn.send_bytes(pickle.dumps((method, tuple(a)), protocol=pickle.HIGHEST_PROTOCOL))
+                except (BrokenPipeError, OSError):
+                    pass  # reported below, with its exit code
+            # Every reply is read before anything is raised: the pipes stay in step.
+            replies = [self._receive(w) for w in range(self.num_workers)]
+        except BaseException:  # interrupted half-way: the pipes are out of step
+            self.close()
+            raise
+        if any(status == "died" for status, _ in replies):
+            self.close()
         for w, (status, value) in enumerate(replies):
             if status == "user-error":
                 raise MixgailError(_one_line(w, value))
@@ -292,28 +311,36 @@ class RayWorkerPool:
         self.spaces = self.call_each("start", [(slot,) for slot in slots])[0]
 
     def call(self, method: str, *args: Any) -> list[Any]:
+        if not self._finalizer.alive:
+            raise MixgailError("the rollout workers have been closed")
         # Put each argument into the object store once; every actor reads the same copy.
         refs = tuple(self._ray.put(a) for a in args)
         return self._get([getattr(actor, method).remote(*refs) for actor in self._actors])
 
     def call_each(self, method: str, args: Sequence[tuple[Any, ...]]) -> list[Any]:
+        if not self._finalizer.alive:
+            raise MixgailError("the rollout workers have been closed")
         return self._get([getattr(actor, method).remote(*a) for actor, a in zip(self._actors, args)])
 
     def _get(self, refs: list[Any]) -> list[Any]:
-        if not self._finalizer.alive:
-            raise MixgailError("the rollout workers have been closed")
         ray = self._ray
         out = []
-        for w, ref in enumerate(refs):
-            try:
+        try:
+            for ref in refs:
                 out.append(ray.get(ref))
-            except ray.exceptions.RayTaskError as exc:
-                cause = getattr(exc, "cause", None)
-                if isinstance(cause, MixgailError):
-                    raise MixgailError(_one_line(w, str(cause))) from None
-                raise RuntimeError(f"rollout worker {w} failed:\n{exc}") from None
-            except ray.exceptions.RayActorError as exc:
-                raise MixgailError(_one_line(w, f"the Ray actor died ({str(exc).splitlines()[0]})")) from None
+        except ray.exceptions.RayTaskError as exc:
+            w = len(out)
+            ray.wait(refs, num_returns=len(refs), timeout=CLOSE_TIMEOUT_S)  # let the others finish
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, MixgailError):
+                raise MixgailError(_one_line(w, str(cause))) from None
+            raise RuntimeError(f"rollout worker {w} failed:\n{exc}") from None
+        except ray.exceptions.RayActorError as exc:
+            self.close()
+            raise MixgailError(_one_line(len(out), f"the Ray actor died ({str(exc).splitlines()[0]})")) from None
+        except BaseException:  # interrupted: the actors went on without the learner
+            self.close()
+            raise
         return out
 
     def close(self) -> None:
