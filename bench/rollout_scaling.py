@@ -1,0 +1,193 @@
+"""Rollout workers (issue 17): env steps/s of MixGAIL training on Torcs-v0 and Racing-v0 with
+1 and 2 local workers, the learner's own time per env step, and where a cluster saturates.
+
+Three trainers per env live side by side: the learner's own env (0 workers, the default), 1
+worker and 2 workers, all with the env's preset settings (Torcs-v0: 8 sub-envs x 256 steps,
+Racing-v0: 16 x 256) and Table I's data sizes. After a warm-up their iterations are timed
+interleaved (0, 1, 2, 0, 1, 2, ...), because this host is shared and noisy: each round sees
+about the same load. Per configuration:
+
+- rollout rate: env steps per second of the rollout phase (weights out, collection,
+  batches back, concatenation, normaliser update): what the workers parallelise; ``speedup``
+  is the 2-worker rate over the 1-worker rate (target on Torcs-v0: >= 1.7);
+- training rate: env steps per second of whole iterations (the learner's steps included);
+- learner time per env step: discriminator, rewards (-log D, CoR), TRPO step and critic fits,
+  which run in the learner whatever the workers; and the transport per env step (rollout
+  phase minus the slowest worker's own collection).
+
+The model (stated in the JSON and printed): with W workers of B_w sub-envs each (num_envs =
+W * B_w, T steps), an iteration of S = T * W * B_w env steps takes S / (W * r_w) for the
+rollout (r_w: one worker's own rate) plus S * c in the learner (c: learner + transport time per
+env step), so the rate is 1 / (1 / (W * r_w) + c): it saturates at 1 / c, half of it at
+W = 1 / (c * r_w) workers, and is learner-bound beyond. For a 64-core cluster: W = 63 (one core
+for the learner). Evaluation (in the learner, every eval_every steps) is left out here.
+
+    python bench/rollout_scaling.py [--rounds 12] [--envs Torcs-v0,Racing-v0]
+
+Prints the figures and the load average, writes bench/results/rollout_scaling.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from mixgail.data.collect import collect
+from mixgail.experiments.presets import DEFAULT_TRAIN
+from mixgail.trainers.adversarial import AdversarialTrainer
+from mixgail.trainers.config import AdversarialConfig
+
+EXPERT_PAIRS, NEGATIVE_PAIRS = 6147, 6085  # Table I on Racing-v0 / Torcs-v0 (README)
+LEARNER_PHASES = ("discriminator", "rewards", "policy", "critics")
+WORKERS = (0, 1, 2)
+CORES = 64
+
+
+def _load() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def _trainers(env: str, expert, negative) -> dict[int, AdversarialTrainer]:
+    preset = DEFAULT_TRAIN[env]
+    out = {}
+    for workers in WORKERS:
+        config = AdversarialConfig(
+            algo="mixgail", env=env, steps=10**12, seed=0, num_envs=preset["num_envs"],
+            rollout_steps=preset["rollout_steps"], eval_every=10**12, eval_episodes=1, rollout_workers=workers,
+        )  # fmt: skip
+        out[workers] = AdversarialTrainer(config, expert, negative)
+    return out
+
+
+def measure(env: str, rounds: int, warmup: int) -> dict:
+    print(f"{env}: collecting {EXPERT_PAIRS:,} expert and {NEGATIVE_PAIRS:,} negative pairs", flush=True)
+    expert = collect(env, "scripted", EXPERT_PAIRS, "expert", seed=0, num_envs=4)
+    negative = collect(env, "scripted", NEGATIVE_PAIRS, "negative", seed=1, noise=1.0, num_envs=4,
+                       score_reference=False)
+    trainers = _trainers(env, expert, negative)
+    steps_per_iteration = trainers[0].config.iteration_steps
+    totals = {w: {"wall": 0.0, "rollout": 0.0, "workers": 0.0, "learner": 0.0} for w in WORKERS}
+    load_before = _load()
+    try:
+        for round_ in range(warmup + rounds):
+            for w, trainer in trainers.items():
+                started = time.perf_counter()
+                stats = trainer.iterate()
+                wall = time.perf_counter() - started
+                if round_ < warmup:  # numba, torch and TORCS first calls
+                    continue
+                t = totals[w]
+                t["wall"] += wall
+                t["rollout"] += stats["time/rollout_s"]
+                t["workers"] += stats.get("time/workers_s", stats["time/rollout_s"])
+                t["learner"] += sum(stats[f"time/{phase}_s"] for phase in LEARNER_PHASES)
+    finally:
+        for trainer in trainers.values():
+            trainer.close()
+    load_after = _load()
+    steps = rounds * steps_per_iteration
+    per = {}
+    for w, t in totals.items():
+        per[w] = {
+            "rollout_env_steps_per_s": round(steps / t["rollout"]),
+            "training_env_steps_per_s": round(steps / t["wall"]),
+            "worker_env_steps_per_s": round(steps / t["workers"]) if w else None,
+            "learner_us_per_env_step": round(1e6 * t["learner"] / steps, 2),
+            "transport_us_per_env_step": round(1e6 * (t["rollout"] - t["workers"]) / steps, 2) if w else None,
+        }
+    one, two = per[1], per[2]
+    # The model's parameters: one worker's own rate with a worker's share of the envs (the
+    # 1-worker run holds them all), and the learner's serial cost per env step with the
+    # transport of the 2-worker run.
+    r_w = one["worker_env_steps_per_s"]
+    c = (two["learner_us_per_env_step"] + two["transport_us_per_env_step"]) * 1e-6
+    workers_at_cores = CORES - 1
+
+    def rate(workers: int) -> float:
+        return 1.0 / (1.0 / (workers * r_w) + c)
+
+    return {
+        "env": env,
+        "num_envs": trainers[0].config.num_envs,
+        "rollout_steps": trainers[0].config.rollout_steps,
+        "expert_pairs": expert.num_pairs,
+        "negative_pairs": negative.num_pairs,
+        "rounds": rounds,
+        "env_steps_per_config": steps,
+        "own_env": per[0],
+        "workers_1": one,
+        "workers_2": two,
+        "speedup": round(two["rollout_env_steps_per_s"] / one["rollout_env_steps_per_s"], 3),
+        "training_speedup": round(two["training_env_steps_per_s"] / one["training_env_steps_per_s"], 3),
+        "model": {
+            "worker_env_steps_per_s": r_w,
+            "learner_s_per_env_step": c,
+            "saturation_env_steps_per_s": round(1.0 / c),
+            "half_saturation_workers": round(1.0 / (c * r_w), 2),
+            f"env_steps_per_s_at_{CORES}_cores": round(rate(workers_at_cores)),
+            f"learner_share_at_{CORES}_cores": round(c * rate(workers_at_cores), 3),
+            "formula": "rate(W) = 1 / (1 / (W * r_w) + c), W workers of num_envs sub-envs each; "
+                       f"{CORES} cores = {workers_at_cores} workers + the learner",
+        },
+        "load_avg_before": load_before,
+        "load_avg_after": load_after,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rounds", type=int, default=12, help="timed iterations per configuration")
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--envs", default="Torcs-v0,Racing-v0")
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "rollout_scaling.json"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    result: dict = {
+        "command": "python3 bench/rollout_scaling.py " + " ".join(sys.argv[1:]),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
+        "target_torcs_speedup": 1.7,
+        "envs": {},
+    }
+    for name in args.envs.split(","):
+        env = f"mixgail/{name.strip()}"
+        if env == "mixgail/Torcs-v0":
+            from mixgail.envs.torcs.install import unavailable_reason
+
+            reason = unavailable_reason()
+            if reason is not None:
+                print(f"{env}: skipped ({reason})")
+                result["envs"][env] = {"skipped": reason}
+                continue
+        r = measure(env, args.rounds, args.warmup)
+        result["envs"][env] = r
+        print(f"{env} ({r['num_envs']} sub-envs x {r['rollout_steps']} steps; load average "
+              f"{r['load_avg_before']} -> {r['load_avg_after']}):")
+        for key, label in (("own_env", "own env"), ("workers_1", "1 worker"), ("workers_2", "2 workers")):
+            p = r[key]
+            print(f"  {label:9s} rollout {p['rollout_env_steps_per_s']:>8,} env steps/s, training "
+                  f"{p['training_env_steps_per_s']:>7,}/s, learner {p['learner_us_per_env_step']:.1f} us/step"
+                  + (f", transport {p['transport_us_per_env_step']:.1f} us/step" if p["transport_us_per_env_step"]
+                     is not None else ""))
+        m = r["model"]
+        print(f"  speedup 2 vs 1 worker: rollout {r['speedup']:.2f}x, training {r['training_speedup']:.2f}x")
+        print(f"  model: saturates at {m['saturation_env_steps_per_s']:,} env steps/s (learner-bound), half of it "
+              f"at {m['half_saturation_workers']} workers; {CORES} cores: {m[f'env_steps_per_s_at_{CORES}_cores']:,} "
+              f"env steps/s, learner {100 * m[f'learner_share_at_{CORES}_cores']:.0f}% of the time")
+    torcs = result["envs"].get("mixgail/Torcs-v0", {})
+    if "speedup" in torcs:
+        result["meets_target"] = torcs["speedup"] >= result["target_torcs_speedup"]
+        print(f"target 2 workers >= 1.7x one on Torcs-v0: {'met' if result['meets_target'] else 'NOT met'} "
+              f"({torcs['speedup']:.2f}x; load average {torcs['load_avg_before']} -> {torcs['load_avg_after']})")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
