@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -141,3 +142,114 @@ def test_the_cli_tour_runs(tmp_path, monkeypatch, capsys, small_experiments) -> 
     for path in ("runs/ppo/checkpoints/policy_12288.pt", "runs/mg/policy.pt", "runs/gail/policy.pt",
                  "runs/t1/table.md", "drive.gif", "policy.onnx", "minari/mixgail/rccar-expert-v0"):  # fmt: skip
         assert (tmp_path / path).exists(), path
+
+
+# -- every fenced block runs --------------------------------------------------------------------
+def _section(title: str) -> str:
+    return (ROOT / "README.md").read_text().split(f"## {title}", 1)[1].split("\n## ", 1)[0]
+
+
+def test_every_fenced_block_is_one_that_a_test_runs() -> None:
+    """Python blocks run anywhere (test_the_python_tour_runs), the tour's bare block as CLI
+    commands, the "Many machines" sh block with a Ray head (test_the_many_machines_commands_run):
+    a block of another kind, or elsewhere, would not run, so it is refused here."""
+    text = (ROOT / "README.md").read_text()
+    fences = [line[3:].strip() for line in text.splitlines() if line.startswith("```")]
+    languages = fences[0::2]  # opening fences
+    assert set(languages) <= {"python", "", "sh"}, languages
+    assert languages.count("") == len(_blocks(_tour(), "")) == 1
+    assert languages.count("sh") == len(_blocks(_section("Many machines"), "sh")) == 1
+
+
+def _stop_our_ray(temp_dir: str) -> None:
+    """What `ray stop` does, for the Ray instance under ``temp_dir`` only: `ray stop` itself
+    stops every Ray process on the machine (another test's, another user's sweep)."""
+    import signal
+    import time
+
+    def ours() -> list[int]:
+        pids = []
+        for entry in os.listdir("/proc"):
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    if temp_dir.encode() in f.read():
+                        pids.append(int(entry))
+            except (OSError, ValueError):
+                continue
+        return pids
+
+    def descendants(roots: list[int]) -> list[int]:
+        children: dict[int, list[int]] = {}
+        for entry in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    children.setdefault(int(f.read().rsplit(")", 1)[1].split()[1]), []).append(int(entry))
+            except (OSError, ValueError, IndexError):
+                continue
+        out, todo = list(roots), list(roots)
+        while todo:
+            for child in children.get(todo.pop(), []):
+                out.append(child)
+                todo.append(child)
+        return out
+
+    pids = descendants(ours())  # the agents rename themselves (ray::DashboardAgent): found as children
+    for sig, wait in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        for pid in pids:
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline and any(os.path.exists(f"/proc/{p}") for p in pids):
+            time.sleep(0.1)
+
+
+@pytest.mark.slow
+def test_the_many_machines_commands_run(tmp_path) -> None:
+    """The sh block of "Many machines" on this machine: a Ray head, MixGAIL with two Ray
+    workers through --address, then the head stopped. Substituted: a free port for 6379, a
+    short budget, and for `ray stop` a stop of this head alone (see _stop_our_ray); the head's
+    files go under a temporary RAY_TMPDIR, where no other Ray user on this machine finds it."""
+    import shlex
+    import shutil
+    import socket
+    import subprocess
+    import sys
+    import tempfile
+
+    pytest.importorskip("ray")
+    if shutil.which("ray") is None:
+        pytest.skip("the ray command is not on PATH")
+    blocks = _blocks(_section("Many machines"), "sh")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    block = _shrink(blocks[0], {"--steps 500000": "--steps 2048", "6379": str(port)})
+    commands = [shlex.split(line, comments=True) for line in block.replace("\\\n", " ").splitlines()]
+    commands = [words for words in commands if words]
+    assert [w[:2] for w in commands] == [["ray", "start"], ["mixgail", "train"], ["ray", "stop"]]
+    # Short: Ray's socket paths under it must fit a unix socket's 107 bytes.
+    ray_tmp = tempfile.mkdtemp(prefix="mgray-", dir="/tmp")
+    env = {**os.environ, "RAY_TMPDIR": ray_tmp, "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    mixgail = [sys.executable, "-m", "mixgail"]
+    for args in (["collect", "--env", "mixgail/RCCar-v0", "--policy", "scripted", "--pairs", "300", "--label",
+                  "expert", "--seed", "0", "--out", "data/expert"],
+                 ["collect", "--env", "mixgail/RCCar-v0", "--policy", "scripted", "--pairs", "300", "--label",
+                  "negative", "--noise", "1.0", "--crashed-only", "--seed", "1", "--out", "data/negative"]):  # fmt: skip
+        subprocess.run(mixgail + args + ["-q"], cwd=tmp_path, env=env, check=True, timeout=300)
+    try:
+        for words in commands:
+            if words[:2] == ["ray", "stop"]:
+                _stop_our_ray(ray_tmp)
+                continue
+            command = mixgail + words[1:] if words[0] == "mixgail" else words
+            done = subprocess.run(command, cwd=tmp_path, env=env, timeout=300, capture_output=True, text=True)
+            assert done.returncode == 0, f"{' '.join(words)}: {done.stderr[-2000:]}"
+        config = (tmp_path / "runs" / "mg-ray" / "config.json").read_text()
+        assert '"rollout_backend": "ray"' in config and '"rollout_workers": 2' in config
+        assert (tmp_path / "runs" / "mg-ray" / "policy.pt").is_file()
+    finally:
+        _stop_our_ray(ray_tmp)
+        shutil.rmtree(ray_tmp, ignore_errors=True)
