@@ -143,11 +143,12 @@ SWEEP_SCRIPT = (
 )
 
 
-@pytest.mark.parametrize("how", ["ctrl-c", "ctrl-c twice"])
+@pytest.mark.parametrize("how", ["ctrl-c", "ctrl-c twice", "sigterm"])
 def test_ctrl_c_cancels_runs_not_started(how: str, tmp_path: Path, data_dir: Path) -> None:
     """Three runs on one worker: after a Ctrl-C (SIGINT to the process group) the two runs
     not started never start, the running one stops after the grace period (at once on a
-    second Ctrl-C) with its checkpoint, and nothing of the sweep is left running."""
+    second Ctrl-C, or on a SIGTERM sent to the sweep's process alone, as ``kill PID`` does)
+    with its checkpoint, and nothing of the sweep is left running."""
     import json
     import os
     import signal
@@ -158,6 +159,7 @@ def test_ctrl_c_cancels_runs_not_started(how: str, tmp_path: Path, data_dir: Pat
     specs = _specs(tmp_path / "runs", data_dir, steps=10**7, seeds=2)[:3]
     (tmp_path / "specs.json").write_text(json.dumps([{"run_dir": s.run_dir, "config": s.config} for s in specs]))
     grace = 3.0 if how == "ctrl-c" else 300.0
+    stop = (lambda: os.kill(proc.pid, signal.SIGTERM)) if how == "sigterm" else (lambda: os.killpg(proc.pid, signal.SIGINT))
     proc = subprocess.Popen([sys.executable, "-c", SWEEP_SCRIPT, str(tmp_path / "specs.json"), str(grace)],
                             start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     first = Path(specs[0].run_dir) / "checkpoint.pt"
@@ -166,7 +168,7 @@ def test_ctrl_c_cancels_runs_not_started(how: str, tmp_path: Path, data_dir: Pat
         while not first.exists() and time.monotonic() < deadline:
             time.sleep(0.2)
         assert first.exists(), "the first run never wrote a checkpoint"
-        os.killpg(proc.pid, signal.SIGINT)
+        stop()
         started = time.monotonic()
         if how == "ctrl-c twice":
             time.sleep(1.0)

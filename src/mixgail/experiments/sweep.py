@@ -184,16 +184,19 @@ def run_sweep(
 class _StopRequest:
     """SIGINT during a local sweep: the first stops submitting and cancels what has not
     started, the second (or the grace period running out) terminates the running children.
-    A flag read by the scheduling loop, so no KeyboardInterrupt lands in the middle of it."""
+    SIGTERM (``kill PID``, a job scheduler's stop, which reaches the sweep alone, not its
+    process group) terminates the running children at once: without this they would outlive
+    the sweep and go on training unattended. A flag read by the scheduling loop, so no
+    KeyboardInterrupt lands in the middle of it."""
 
     def __init__(self, grace: float) -> None:
         self.grace = grace
         self.count = 0
         self.deadline = float("inf")
-        self._previous: Any = None
+        self._previous: dict[int, Any] = {}
 
     def __call__(self, signum: int, frame: Any) -> None:
-        self.count += 1
+        self.count += 1 if signum == signal.SIGINT else 2
         if self.count == 1:
             self.deadline = time.monotonic() + self.grace
 
@@ -202,15 +205,16 @@ class _StopRequest:
         return self.count >= 2 or time.monotonic() >= self.deadline
 
     def __enter__(self) -> _StopRequest:
-        try:
-            self._previous = signal.signal(signal.SIGINT, self)
-        except ValueError:  # not the main thread: Ctrl-C cannot reach us here anyway
-            self._previous = None
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._previous[signum] = signal.signal(signum, self)
+            except ValueError:  # not the main thread: no signal can reach us here anyway
+                break
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
+        for signum, previous in self._previous.items():
+            signal.signal(signum, previous)
 
 
 def _child_main(spec: RunSpec, conn: Any) -> None:
@@ -237,6 +241,15 @@ def _start_child(ctx: Any, spec: RunSpec) -> tuple[Any, Any]:
             signal.signal(signal.SIGINT, previous)
     send.close()
     return proc, receive
+
+
+def _receive(receive: Any) -> RunResult | None:
+    """The child's result, or None when it died before sending one (its end of the pipe then
+    reads as ready and empty: EOF)."""
+    try:
+        return receive.recv() if receive.poll() else None
+    except (EOFError, OSError):
+        return None
 
 
 def _stop_children(running: dict[str, tuple[Any, Any]], timeout: float = 5.0) -> None:
@@ -287,7 +300,7 @@ def _run_local(specs: Sequence[RunSpec], workers: int | None, address: str | Non
                 for run_dir in [d for d, (proc, _) in running.items() if proc.sentinel in ready]:
                     proc, receive = running.pop(run_dir)
                     proc.join()
-                    result = receive.recv() if receive.poll() else RunResult(
+                    result = _receive(receive) or RunResult(
                         run_dir, "failed", message=f"worker died (exit code {proc.exitcode})")
                     receive.close()
                     if result.status == "failed" and attempts[run_dir] < 2 and not stop.count:
