@@ -175,10 +175,12 @@ def test_ctrl_c_cancels_runs_not_started(how: str, tmp_path: Path, data_dir: Pat
             os.killpg(proc.pid, signal.SIGINT)
         output, _ = proc.communicate(timeout=60)
         took = time.monotonic() - started
-    finally:  # a sweep that does not stop must not outlive the test
-        if proc.poll() is None:
+    finally:  # nothing of a sweep that does not stop may outlive the test, nor its orphans
+        try:
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        except ProcessLookupError:
+            pass
+        proc.wait()
     assert proc.returncode == 130 and "2 run(s) not started are cancelled" in output, output
     assert took < (grace + 10 if how == "ctrl-c" else 10), took
     left: list[str] = []

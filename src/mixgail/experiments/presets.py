@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mixgail.errors import MixgailError
+from mixgail.trainers.config import PAPER_SETTINGS, AdversarialConfig, UNUSED_FIELDS
 
 PAPER_TORCS_GAIL_PAIRS = 48_798
 PAPER_RC_GAIL_PAIRS = 4_510
@@ -86,7 +87,15 @@ class Preset:
     """Env constructor arguments shared by the data and every run."""
 
 
-PRESETS = ("table1", "table2", "table3")
+PRESETS = ("table1", "table2", "table3", "matrix")
+
+
+def gail_paper_settings() -> dict[str, Any]:
+    """The paper's settings that GAIL reads and whose defaults differ from them (empty while
+    GAIL's defaults are the paper's: the matrix then needs no separate GAIL (paper) column)."""
+    defaults = AdversarialConfig(algo="gail")
+    unused = set(UNUSED_FIELDS["gail"])
+    return {k: v for k, v in PAPER_SETTINGS.items() if k not in unused and getattr(defaults, k) != v}
 
 
 def _scaled(count: int, scale: float) -> int:
@@ -102,6 +111,10 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
       constant eta vs gradient-affecting MixGAIL (half expert, half negative).
     - table2: GAIL vs MixGAIL at expert:negative ratios 8:2, 7:3, 5:5, equal total pairs.
     - table3: GAIL vs MixGAIL with exponential eta decay, both with BC pretraining.
+    - matrix: the evidence matrix (docs/results/README.md): GAIL vs MixGAIL with the library's
+      defaults vs MixGAIL with the paper's settings (``PAPER_SETTINGS``), Table I's data sizes
+      and conditional eta decay; a "GAIL (paper)" column joins them when GAIL's defaults
+      differ from the paper's.
     """
     if name not in PRESETS:
         raise MixgailError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}")
@@ -135,6 +148,19 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
             MethodSpec("Gradient", "mixgail-gradient", e, n, {"eta_schedule": "exponential"}),
         )
         title = "Table I: GAIL vs MixGAIL (decay / const) vs gradient-affecting MixGAIL"
+    elif name == "matrix":
+        scale = base / PAPER_TORCS_GAIL_PAIRS
+        e, n = _scaled(PAPER_MG_EXPERT, scale), _scaled(PAPER_MG_NEGATIVE, scale)
+        gail_pairs = _scaled(PAPER_TORCS_GAIL_PAIRS, scale)
+        decay = {"eta_schedule": "conditional"}
+        paper_gail = gail_paper_settings()
+        methods = (
+            MethodSpec("GAIL", "gail", gail_pairs),
+            *((MethodSpec("GAIL (paper)", "gail", gail_pairs, 0, paper_gail),) if paper_gail else ()),
+            MethodSpec("MixGAIL", "mixgail", e, n, decay),
+            MethodSpec("MixGAIL (paper)", "mixgail", e, n, {**decay, **PAPER_SETTINGS}),
+        )
+        title = "Evidence matrix: GAIL vs MixGAIL (defaults) vs MixGAIL (the paper's settings)"
     else:
         scale = base / PAPER_TORCS_GAIL_PAIRS
         total = _scaled(PAPER_MG_EXPERT + PAPER_MG_NEGATIVE, scale)

@@ -1,0 +1,116 @@
+"""Training settings given on an experiment's command line: ``--set KEY=VALUE`` (one value for
+every run) and ``--grid KEY=V1,V2,...`` (the values a tuning search tries).
+
+Values are read as JSON (``0.02``, ``true``, ``[64, 64]``), else taken as strings (``knn``),
+then checked against the config field's type, so a wrong type is a one-line error before
+anything is made.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+from mixgail.errors import MixgailError
+from mixgail.experiments.presets import Preset
+from mixgail.trainers.config import AdversarialConfig
+
+SET_BY_EXPERIMENT = {"label": "the preset", "algo": "the preset", "env": "--env", "steps": "--steps",
+                     "seed": "--seeds", "expert": "the preset's data", "negative": "the preset's data",
+                     "env_kwargs": "the preset"}
+"""Training settings that an experiment's --set or --grid may not give, and what sets them."""
+
+_TYPES = {f.name: str(f.type) for f in dataclasses.fields(AdversarialConfig)}
+
+
+def _key(key: str, option: str, preset: Preset) -> str:
+    key = key.strip()
+    if key not in _TYPES:
+        known = ", ".join(sorted(set(_TYPES) - set(SET_BY_EXPERIMENT)))
+        raise MixgailError(f"{option} {key}: unknown setting; known: {known}")
+    if key in SET_BY_EXPERIMENT:
+        raise MixgailError(f"{option} {key}: set by {SET_BY_EXPERIMENT[key]}, not by {option}")
+    if any(key in method.overrides for method in preset.methods):
+        raise MixgailError(f"{option} {key}: the preset's methods differ in it, so one value for all would "
+                           f"erase the comparison")
+    return key
+
+
+def _value(text: str) -> object:
+    """JSON if it reads as JSON, else the text itself."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def typed_setting(key: str, value: object, option: str = "--set") -> object:
+    """``value`` as the config field ``key``'s type, or a one-line error naming ``option``."""
+    annotation = _TYPES[key]
+
+    def is_int(v: object) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    if annotation == "float" and (is_int(value) or isinstance(value, float)):
+        return float(value)
+    if annotation == "int" and is_int(value):
+        return value
+    if annotation == "bool" and isinstance(value, bool):
+        return value
+    if annotation.startswith("str") and isinstance(value, str):
+        return value
+    if annotation.startswith("tuple[int") and isinstance(value, (list, tuple)) and value and all(is_int(v) for v in value):
+        return tuple(value)
+    raise MixgailError(f"{option} {key}: expected {annotation}, got {value!r}")
+
+
+def _check(preset: Preset, settings: dict[str, Any]) -> None:
+    for method in preset.methods:  # every value checked now, before anything is made
+        AdversarialConfig(**{**method.overrides, "algo": method.algo, **settings})
+
+
+def parse_settings(items: list[str], preset: Preset) -> dict[str, object]:
+    """``--set KEY=VALUE`` items as config overrides.
+
+    Raises:
+        MixgailError: not KEY=VALUE, an unknown key, a key the experiment sets itself or that
+            the preset's methods differ in, a value of the wrong type or out of range.
+    """
+    overrides: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise MixgailError(f"--set takes KEY=VALUE, got {item!r}")
+        key = _key(key, "--set", preset)
+        overrides[key] = typed_setting(key, _value(text))
+    _check(preset, overrides)
+    return overrides
+
+
+def parse_grid(items: list[str], preset: Preset) -> dict[str, list[object]]:
+    """``--grid KEY=V1,V2,...`` items as {key: [values]} (``policy_hidden=[32,32],[64,64]``
+    gives two tuples).
+
+    Raises:
+        MixgailError: as :func:`parse_settings`, and a key given twice.
+    """
+    grid: dict[str, list[object]] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip() or not text.strip():
+            raise MixgailError(f"--grid takes KEY=V1,V2,..., got {item!r}")
+        key = _key(key, "--grid", preset)
+        if key in grid:
+            raise MixgailError(f"--grid {key}: given twice; list every value in one --grid")
+        try:
+            values = json.loads(f"[{text}]")
+        except ValueError:  # words among them (knn,exact): each item on its own
+            values = [_value(v.strip()) for v in text.split(",")]
+        grid[key] = [typed_setting(key, v, "--grid") for v in values]
+    for combo in (dict(zip(grid, vs)) for vs in zip(*grid.values())):
+        _check(preset, combo)
+    for key, values in grid.items():  # each value on its own too (zip stops at the shortest list)
+        for v in values:
+            _check(preset, {key: v})
+    return grid

@@ -1,0 +1,152 @@
+"""`mixgail tune`: the same grid for every method, each method's own best point, and the
+evidence-matrix preset it is meant for."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mixgail.cli import main
+from mixgail.errors import MixgailError
+from mixgail.experiments import presets
+from mixgail.experiments.presets import make_preset
+from mixgail.experiments.report import build_report
+from mixgail.experiments.settings import parse_grid
+from mixgail.experiments.tuning import grid_points, load_tuned, point_name, run_tuning
+from mixgail.trainers.config import PAPER_SETTINGS
+
+ENV = "mixgail/RCCar-v0"
+TINY = {"num_envs": 4, "rollout_steps": 32, "eval_every": 128, "eval_episodes": 2, "critic_epochs": 1}
+
+
+def test_matrix_preset_has_the_defaults_and_the_papers_settings() -> None:
+    preset = make_preset("matrix", "mixgail/Racing-v0")
+    by_label = {m.label: m for m in preset.methods}
+    assert list(by_label) == ["GAIL", "MixGAIL", "MixGAIL (paper)"]  # GAIL's defaults are the paper's
+    assert by_label["MixGAIL (paper)"].overrides == {"eta_schedule": "conditional", **PAPER_SETTINGS}
+    assert by_label["MixGAIL"].overrides == {"eta_schedule": "conditional"}
+    table1 = {m.label: m for m in make_preset("table1", "mixgail/Racing-v0").methods}
+    assert by_label["GAIL"].expert_pairs == table1["GAIL"].expert_pairs  # Table I's data sizes
+    assert (by_label["MixGAIL"].expert_pairs, by_label["MixGAIL"].negative_pairs) == (
+        table1["MG (decay)"].expert_pairs, table1["MG (decay)"].negative_pairs)
+
+
+def test_gail_gets_a_paper_column_once_its_defaults_differ(monkeypatch) -> None:
+    # As if the paper's GAIL reward were another form than GAIL's default (-logD); cor_offset
+    # differs too, but GAIL does not read it.
+    monkeypatch.setattr(presets, "PAPER_SETTINGS", {**PAPER_SETTINGS, "reward_form": "logit", "cor_offset": 0.5})
+    methods = make_preset("matrix", "mixgail/Racing-v0").methods
+    assert [m.label for m in methods] == ["GAIL", "GAIL (paper)", "MixGAIL", "MixGAIL (paper)"]
+    assert methods[1].algo == "gail" and methods[1].overrides == {"reward_form": "logit"}
+
+
+def test_grid_is_the_full_product_in_order() -> None:
+    assert grid_points({"a": [1, 2], "b": ["x", "y"]}) == [
+        {"a": 1, "b": "x"}, {"a": 1, "b": "y"}, {"a": 2, "b": "x"}, {"a": 2, "b": "y"}]
+    assert point_name({"max_kl": 0.02, "policy_hidden": (32, 32)}) == "max_kl-0.02_policy_hidden-32-32"
+    with pytest.raises(MixgailError, match="listed twice"):
+        grid_points({"a": [1, 1]})
+
+
+def test_parse_grid_types_every_value() -> None:
+    preset = make_preset("matrix", ENV)
+    grid = parse_grid(["max_kl=0.005,0.01", "policy_hidden=[32,32],[64,64]", "cor_method=exact,knn"], preset)
+    assert grid == {"max_kl": [0.005, 0.01], "policy_hidden": [(32, 32), (64, 64)], "cor_method": ["exact", "knn"]}
+    assert parse_grid(["disc_epochs=1,2"], preset) == {"disc_epochs": [1, 2]}
+
+
+@pytest.mark.parametrize(
+    "items, message",
+    [
+        (["max_kl"], "--grid takes KEY=V1,V2,..., got 'max_kl'"),
+        (["maxkl=0.1,0.2"], "--grid maxkl: unknown setting"),
+        (["max_kl=0.01,abc"], "--grid max_kl: expected float, got 'abc'"),
+        (["disc_epochs=1,2.5"], "--grid disc_epochs: expected int, got 2.5"),
+        (["max_kl=0.01,-1"], "max-kl must be > 0"),
+        (["seed=1,2"], "--grid seed: set by --seeds"),
+        (["cor_offset=0,0.5"], "--grid cor_offset: the preset's methods differ in it"),
+        (["max_kl=0.01", "max_kl=0.02"], "--grid max_kl: given twice"),
+    ],
+)
+def test_bad_grids_are_one_line_errors(items, message) -> None:
+    with pytest.raises(MixgailError, match=message.replace("(", r"\(").replace(")", r"\)").replace(".", r"\.")):
+        parse_grid(items, make_preset("matrix", ENV))
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory) -> tuple[Path, dict]:
+    """A 2-point search of the matrix preset on RCCar-v0 at tiny sizes (1 seed, 256 steps)."""
+    mp = pytest.MonkeyPatch()
+    mp.setitem(presets.NEGATIVE_TRAIN_STEPS, ENV, 2048)
+    try:
+        out = tmp_path_factory.mktemp("tune")
+        preset = make_preset("matrix", ENV, steps=256, pairs=64)
+        summary, results = run_tuning(preset, {"max_kl": [0.01, 0.05]}, 1, out, overrides=TINY, workers=2,
+                                      show_progress=False, log=lambda line: None)
+        assert [r.status for r in results] == ["done"] * 6
+        return out, summary
+    finally:
+        mp.undo()
+
+
+def test_every_method_has_the_same_budget_and_its_own_best_point(tuned) -> None:
+    out, summary = tuned
+    assert summary["budget_env_steps_per_method"] == 2 * 1 * 256
+    for method in ("gail", "mixgail", "mixgail-paper"):
+        configs = [json.loads(p.read_text()) for p in sorted(out.glob(f"*/{method}/seed_*/config.json"))]
+        assert sorted(c["max_kl"] for c in configs) == [0.01, 0.05] and {c["steps"] for c in configs} == {256}
+    for label in summary["methods"]:
+        aucs = [build_report(out / point_name(p)).statistics[label]["auc"].value
+                for p in ({"max_kl": 0.01}, {"max_kl": 0.05})]
+        best = {"max_kl": 0.01} if aucs[0] >= aucs[1] else {"max_kl": 0.05}
+        assert summary["best"][label] == best, (label, aucs)
+    assert json.loads((out / "tuning.json").read_text()) == json.loads(json.dumps(summary))
+    text = (out / "tuning.md").read_text()
+    assert "every method had the same budget: 512 env steps" in text and text.count("**(chosen)**") == 3
+    assert (out / "max_kl-0.01" / "table.md").exists() and (out / "max_kl-0.05" / "curves.png").exists()
+
+
+def test_rerun_skips_and_a_changed_setting_is_refused(tuned) -> None:
+    out, _ = tuned
+    preset = make_preset("matrix", ENV, steps=256, pairs=64)
+    lines: list[str] = []
+    _, results = run_tuning(preset, {"max_kl": [0.01, 0.05]}, 1, out, overrides=TINY, workers=2,
+                            show_progress=False, log=lines.append)
+    assert [r.status for r in results] == ["skipped"] * 6
+    with pytest.raises(MixgailError, match=r"was made with other settings: critic_epochs \(1 -> 2\)"):
+        run_tuning(preset, {"max_kl": [0.01, 0.05]}, 1, out, overrides={**TINY, "critic_epochs": 2}, workers=2,
+                   show_progress=False, log=lambda line: None)
+
+
+def test_tuned_settings_reach_each_method(tuned) -> None:
+    out, summary = tuned
+    preset = load_tuned(out / "tuning.json", make_preset("matrix", "mixgail/Racing-v0"))
+    for method in preset.methods:
+        assert method.overrides["max_kl"] == summary["best"][method.label]["max_kl"]
+    with pytest.raises(MixgailError, match="tuned the preset 'matrix', not 'table1'"):
+        load_tuned(out / "tuning.json", make_preset("table1", ENV))
+    with pytest.raises(MixgailError, match="no such file"):
+        load_tuned(out / "missing.json", preset)
+
+
+def test_bad_tune_and_tuned_input_on_the_command_line(tuned, tmp_path, capsys) -> None:
+    out, _ = tuned
+    cases = [
+        (["tune", "matrix", "--out", str(tmp_path / "t")], "give at least one --grid"),
+        (["tune", "matrix", "--grid", "cor_offset=0,0.5", "--out", str(tmp_path / "t")],
+         "--grid cor_offset: the preset's methods differ in it"),
+        (["tune", "matrix", "--grid", "max_kl=0.01,0.02", "--set", "max_kl=0.01", "--out", str(tmp_path / "t")],
+         "--grid max_kl: also given by --set"),
+        (["experiment", "matrix", "--paper", "--out", str(tmp_path / "t")], "--paper does not apply to the matrix"),
+        (["experiment", "table1", "--tuned", str(out / "tuning.json"), "--out", str(tmp_path / "t")],
+         "tuned the preset 'matrix', not 'table1'"),
+        (["experiment", "matrix", "--tuned", str(out / "tuning.json"), "--set", "max_kl=0.02",
+          "--out", str(tmp_path / "t")], "--set max_kl: the preset's methods differ in it"),
+    ]
+    for args, message in cases:
+        assert main(args) == 1, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ") and message in err[0], (args, err)
+        assert not (tmp_path / "t").exists()
