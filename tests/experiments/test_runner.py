@@ -63,3 +63,18 @@ def test_force_deletes_only_the_changed_runs(finished: RunSpec, tmp_path) -> Non
                         force=True, log=lines.append)
     assert same.exists() and not other.exists()
     assert lines == [f"--force: deleting {other} (made with other settings: seed (0 -> 3))"]
+
+
+def test_a_run_older_than_a_changed_default_is_compared_with_the_old_default(tmp_path) -> None:
+    """cor_offset's default became 0.5; a MixGAIL run recorded before the field existed ran
+    with 0, so today's default is a change for it and an explicit 0 is not."""
+    config = AdversarialConfig(label="MG", algo="mixgail", env="Pendulum-v1", steps=256, expert="e", negative="n")
+    assert config.cor_offset == 0.5
+    stored = config.run_dict()
+    del stored["cor_offset"]
+    (tmp_path / "config.json").write_text(json.dumps(stored))
+    today = RunSpec(str(tmp_path), config.to_dict())
+    assert changed_settings(today) == ["cor_offset (not set -> 0.5)"]
+    assert changed_settings(_with(today, cor_offset=0.0)) == []
+    assert AdversarialConfig.from_saved(stored).cor_offset == 0.0  # what a resume compares against
+    assert AdversarialConfig.from_saved(config.to_dict()).cor_offset == 0.5

@@ -173,7 +173,7 @@ def train(
     cor_form: str | None = typer.Option(None, "--cor-form", help="CoR form: kernel-ratio | pairwise | nearest."),
     cor_method: str | None = typer.Option(None, "--cor-method", help="CoR computation method (exact, ...)."),
     cor_offset: float | None = typer.Option(
-        None, "--cor-offset", help="Subtracted from CoR in the reward (0: paper; 0.5: no survival bonus)."
+        None, "--cor-offset", help="Subtracted from CoR in the reward (default 0.5: centred, no survival bonus; 0: the paper's)."
     ),
     absorbing: bool | None = typer.Option(
         None, "--absorbing/--no-absorbing",

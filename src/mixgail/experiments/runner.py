@@ -20,7 +20,7 @@ from mixgail.experiments.datasets import dataset_path, describe, expert_dataset,
 from mixgail.experiments.presets import DEFAULT_TRAIN, NEGATIVE_TRAIN_STEPS, Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
-from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.config import LEGACY_DEFAULTS, AdversarialConfig
 
 RECORDED_ONLY = ("eval_seeds", "score_reference")
 """config.json keys that a run derives from its config and data, not settings of the preset."""
@@ -78,9 +78,9 @@ def changed_settings(spec: RunSpec) -> list[str]:
     """The settings in which ``spec`` differs from the run already in its directory.
 
     Compares the spec's config with the run's config.json key by key. A key the stored file
-    lacks counts as unchanged when the spec holds that field's default (the run predates the
-    field, whose default is the behaviour it ran with). Empty when the directory holds no
-    config.json yet, or an unreadable one (the run itself then reports it).
+    lacks counts as unchanged when the spec holds the value runs without that field ran with:
+    its default, or its old default where that changed since (``LEGACY_DEFAULTS``). Empty when
+    the directory holds no config.json yet, or an unreadable one (the run itself then reports it).
     """
     path = Path(spec.run_dir) / "config.json"
     try:
@@ -90,7 +90,7 @@ def changed_settings(spec: RunSpec) -> list[str]:
     if not isinstance(stored, dict):
         return []
     expected = json.loads(json.dumps(AdversarialConfig.from_dict(dict(spec.config)).run_dict()))
-    defaults = json.loads(json.dumps(AdversarialConfig().to_dict()))
+    defaults = json.loads(json.dumps({**AdversarialConfig().to_dict(), **LEGACY_DEFAULTS}))
     changed = []
     for key in sorted(set(stored) | set(expected)):
         if key in RECORDED_ONLY:

@@ -533,7 +533,7 @@ class AdversarialTrainer:
         if not path.exists():
             raise MixgailError(f"nothing to resume: {path} does not exist")
         state = load_checkpoint(path, kind=CHECKPOINT_KIND)
-        saved = AdversarialConfig.from_dict(state["config"])
+        saved = AdversarialConfig.from_saved(state["config"])
         if saved.to_dict() != {**self.config.to_dict(), "steps": saved.steps}:
             raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
         self.load_state_dict(state)

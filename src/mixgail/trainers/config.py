@@ -66,6 +66,13 @@ def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], s
     return {**settings, **PAPER_SETTINGS}
 
 
+LEGACY_DEFAULTS: dict[str, Any] = {
+    "cor_offset": 0.0,  # the default until the evidence of docs/rewards.md made it 0.5
+}
+"""Fields whose default changed after runs were recorded without them: the value those runs
+ran with, so that resuming or rerunning them under today's default is seen as a change."""
+
+
 @dataclass
 class AdversarialConfig:
     """Hyperparameters of :class:`mixgail.trainers.adversarial.AdversarialTrainer`."""
@@ -93,12 +100,13 @@ class AdversarialConfig:
     """CoR form: kernel-ratio (default reconstruction) | pairwise | nearest."""
     cor_method: str = "exact"
     """How CoR is computed: exact | knn (sub-linear, max |error| 0.01) | auto (knn above 100k demo states)."""
-    cor_offset: float = 0.0
-    """Subtracted from CoR before it becomes the ``cor`` reward term. 0 (the paper) keeps the
-    term in (0, 1): every step survived pays, so where episodes end on a crash or a stall the
-    term also rewards staying alive (standing still, if nothing ends that sooner). 0.5 makes
-    it a bonus nearer the expert states and a penalty nearer the negative ones, so episode
-    length no longer pays by itself. ``reward/cor_mean`` logs CoR itself."""
+    cor_offset: float = 0.5
+    """Subtracted from CoR before it becomes the ``cor`` reward term. 0.5 (the default; centred
+    CoR) makes it a bonus nearer the expert states and a penalty nearer the negative ones, so
+    episode length no longer pays by itself. 0 (the paper's) keeps the term in (0, 1): every
+    step survived pays, so where episodes end on a crash or a stall the term also rewards
+    staying alive (standing still, if nothing ends that sooner; docs/rewards.md).
+    ``reward/cor_mean`` logs CoR itself."""
     reward_form: str = "-logD"
     """Policy reward from D: -logD (paper) | log(1-D) | logit | env (the true reward instead
     of D's: a sanity check of the RL machinery, not imitation)."""
@@ -269,6 +277,13 @@ class AdversarialConfig:
         and the policy optimiser do not use (``UNUSED_FIELDS``, ``UNUSED_OPTIMIZER_FIELDS``)."""
         unused = (*UNUSED_FIELDS.get(self.algo, ()), *UNUSED_OPTIMIZER_FIELDS.get(self.optimizer, ()))
         return {k: v for k, v in self.to_dict().items() if k not in unused}
+
+    @classmethod
+    def from_saved(cls, d: dict[str, Any]) -> AdversarialConfig:
+        """The config a checkpoint or config.json recorded: a field it lacks (the run predates
+        the field) takes the value such runs ran with (:data:`LEGACY_DEFAULTS`), not today's
+        default."""
+        return cls.from_dict({**{k: v for k, v in LEGACY_DEFAULTS.items() if k in cls.__dataclass_fields__}, **d})
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AdversarialConfig:
