@@ -151,3 +151,23 @@ def report(
         typer.echo(f"warning: left out {warning}", err=True)
     typer.echo(render_markdown(result))
     typer.echo(f"wrote {directory / 'table.md'}, {directory / 'table.csv'}, {directory / 'curves.png'}")
+
+
+@app.command()
+def summary(
+    directories: list[Path] = typer.Argument(..., help="Experiment directories (one env each), e.g. the evidence matrix's."),
+    out: Path = typer.Option(None, "--out", help="Also write the table to this markdown file."),
+) -> None:
+    """One table over several experiments: every method's probability of improvement over GAIL
+    (AUC and final score, 95% CIs), and MixGAIL against MixGAIL (paper) where both ran."""
+    from mixgail.checkpoint import atomic_write_text
+    from mixgail.errors import MixgailError
+    from mixgail.experiments.summary import compare, render_summary
+
+    if out is not None and out.is_dir():
+        raise MixgailError(f"--out {out} is a directory; give a file name (e.g. {out / 'summary.md'})")
+    text = render_summary([c for d in directories for c in compare(d)])
+    typer.echo(text)
+    if out is not None:
+        atomic_write_text(out, text)
+        typer.echo(f"wrote {out}")
