@@ -56,6 +56,8 @@ CLI_SIZES = {
     # crashes, so it would give no negative demonstrations.
     "table1 --env mixgail/Racing-v0 --seeds 5": "table1 --env mixgail/RCCar-v0 --seeds 1 --steps 4096 --workers 1",
     "--out drive.gif": "--max-steps 50 --out drive.gif",
+    "--seeds 3 --out runs/tune": "--seeds 1 --steps 4096 --workers 1 --out runs/tune",
+    "--tuned runs/tune/tuning.json --out runs/m": "--tuned runs/tune/tuning.json --seeds 1 --steps 4096 --workers 1 --out runs/m",
 }
 
 
@@ -139,5 +141,5 @@ def test_the_cli_tour_runs(tmp_path, monkeypatch, capsys, small_experiments) -> 
         code = main(args)
         assert code == 0, f"mixgail {' '.join(args)} exited {code}: {capsys.readouterr().err}"
     for path in ("runs/ppo/checkpoints/policy_12288.pt", "runs/mg/policy.pt", "runs/gail/policy.pt",
-                 "runs/t1/table.md", "drive.gif", "policy.onnx", "minari/mixgail/rccar-expert-v0"):  # fmt: skip
+                 "runs/t1/table.md", "runs/tune/tuning.json", "runs/m/table.md", "drive.gif", "policy.onnx", "minari/mixgail/rccar-expert-v0"):  # fmt: skip
         assert (tmp_path / path).exists(), path
