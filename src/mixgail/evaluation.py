@@ -20,6 +20,7 @@ import numpy as np
 
 from mixgail.data.rollout import Driver, RolloutState, collect_rollout
 from mixgail.envs.make import EnvSource, check_env_source, make_vec_env, resolve_env_id
+from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
 
@@ -28,9 +29,11 @@ EVAL_SEED = 1_000_000
 (1000, 2000, 3000 + sub-env index) and the conditional-eta initial states (seed + 50,000)."""
 DEFAULT_EVAL_EPISODES = 10
 """Episodes per evaluation on every env (the issue's floor; ``--eval-episodes`` overrides)."""
-MAX_EVAL_BATCH = {"mixgail/Torcs-v0": 10}
-"""Most sub-envs stepped at once during an evaluation (default 16): each TORCS sub-env is a
-simulator process."""
+MAX_EVAL_BATCH = ProfileTable("max_eval_batch")
+"""Most sub-envs stepped at once during an evaluation, per env (a view of the profiles'
+``max_eval_batch``; Torcs-v0: each sub-env is a simulator process)."""
+DEFAULT_EVAL_BATCH = 16
+"""Sub-envs per evaluation batch on an env whose profile sets none."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,8 @@ def run_episodes(
             (B, D) -> env-scale actions (B, A).
         policy: passed to the rollout only for its normaliser (not updated) when the driver
             acts through it; None for drivers that need none.
-        max_batch: sub-envs per batch (default :data:`MAX_EVAL_BATCH`, else 16).
+        max_batch: sub-envs per batch (default: the env's ``max_eval_batch``, else
+            :data:`DEFAULT_EVAL_BATCH`).
 
     Returns:
         ``return_mean``, ``return_std``, ``length_mean``, ``episodes``, ``returns`` and
@@ -89,7 +93,8 @@ def run_episodes(
     if not seeds:
         raise MixgailError("evaluation needs at least one episode")
     env_id = check_env_source(env_id)
-    batch_size = int(max_batch or (MAX_EVAL_BATCH.get(env_id, 16) if isinstance(env_id, str) else 16))
+    profiled = env_profile(env_id).max_eval_batch if isinstance(env_id, str) else None
+    batch_size = int(max_batch or profiled or DEFAULT_EVAL_BATCH)
     returns: dict[int, float] = {}
     lengths: dict[int, int] = {}
     infos: dict[str, dict[int, float]] = {}

@@ -2,13 +2,14 @@
 
 - Expert data: the env's scripted driver (the stand-in for the paper's human driver and PPO
   expert) for the built-in envs; for any other env a PPO expert trained on the true reward
-  (``EXPERT_TRAIN_STEPS``; its best-evaluated policy, driven deterministically), as the
+  (the profile's ``expert_train_steps``; its best-evaluated policy, driven deterministically), as the
   paper's TORCS expert.
 - Negative data, as the paper makes it: drives of an *under-trained* policy that fail. A
   short PPO run on the true reward writes checkpoints; each is evaluated, and the one that
   gets furthest while still failing in most episodes is kept (it fails where the task is
   hard, e.g. in corners, which is what CoR should learn to avoid). Only its failing episodes
-  are kept: crashes (``crashed_only``) or, per ``NEGATIVE_CRITERION``, a low return.
+  are kept: crashes (``crashed_only``) or, per the profile's ``negative_criterion``, a low
+  return.
 
 Everything lands in ``DIR/data``; files that exist are reused, so sweeps and reruns share
 them. ``DIR/data/negative_source.json`` records which checkpoint made the negatives and why.
@@ -26,10 +27,14 @@ import numpy as np
 from mixgail.checkpoint import atomic_write_text
 from mixgail.data.collect import collect
 from mixgail.data.demonstrations import load_demonstrations, save_demonstrations
+from mixgail.envs.profiles import env_profile
 from mixgail.errors import MixgailError
 from mixgail.progress import console_progress, pairs_sink
 
 Log = Callable[[str], None]
+
+GENERIC_EXPERT_TRAIN_STEPS = 1_000_000
+"""The PPO expert's budget on an env without a scripted driver whose profile sets none."""
 
 
 def dataset_path(data_dir: Path, label: str, pairs: int) -> Path:
@@ -52,18 +57,19 @@ def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, polic
 
 def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict | None = None,
                   progress: bool = False) -> str:
-    """``scripted`` for the built-in envs; otherwise the best policy of a PPO expert trained
-    once into ``data_dir/expert_ppo`` (reused, and resumed if it was interrupted)."""
-    from mixgail.experiments.presets import EXPERT_TRAIN_STEPS
+    """``scripted`` for an env whose profile names a scripted driver (the built-in envs);
+    otherwise the best policy of a PPO expert trained once into ``data_dir/expert_ppo``
+    (reused, and resumed if it was interrupted)."""
     from mixgail.trainers.rl import ExpertConfig, train_expert
 
-    if env.startswith("mixgail/"):
+    profile = env_profile(env)
+    if profile.scripted_driver is not None:
         return "scripted"
     run = data_dir / "expert_ppo"
     best = run / "policy_best.pt"
     if (run / "policy.pt").exists() and best.exists():
         return str(best)
-    steps = EXPERT_TRAIN_STEPS.get(env, 1_000_000)
+    steps = profile.expert_train_steps or GENERIC_EXPERT_TRAIN_STEPS
     log(f"training a PPO expert on {env} for {steps:,} steps (it makes the expert demonstrations)")
     config = ExpertConfig.for_env(env, algo="ppo", steps=steps, seed=1000, env_kwargs=dict(env_kwargs or {}))
     with console_progress(steps, "PPO expert", not progress) as bar:
@@ -121,9 +127,8 @@ def _failure_rate(env: str, result: dict) -> float:
     criterion, else a crash from whichever key the env reports, else (no crash flag) an
     episode that ended before the time limit."""
     from mixgail.data.collect import _episode_limit
-    from mixgail.experiments.presets import NEGATIVE_CRITERION
 
-    criterion = NEGATIVE_CRITERION.get(env, {})
+    criterion = env_profile(env).negative_criterion or {}
     if "max_return" in criterion:
         return float(np.mean(np.asarray(result["returns"]) < criterion["max_return"]))
     for key in ("crash_rate", "crashed_mean", "collision_mean"):
@@ -137,12 +142,12 @@ def _failure_rate(env: str, result: dict) -> float:
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,
                      log: Log = print, env_kwargs: dict | None = None, progress: bool = False) -> Path:
     """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from failing drives."""
-    from mixgail.experiments.presets import NEGATIVE_CRITERION
-
     path = dataset_path(data_dir, "negative", pairs)
     if not path.exists():
         source = negative_source(env, data_dir, train_steps, log=log, env_kwargs=env_kwargs, progress=progress)
-        criterion = NEGATIVE_CRITERION.get(env, {"crashed_only": True})
+        criterion = env_profile(env).negative_criterion
+        if criterion is None:
+            criterion = {"crashed_only": True}
         what = "crashed episodes only" if criterion.get("crashed_only") else f"episodes with {criterion}"
         log(f"collecting {pairs:,} negative pairs ({what}) from {source.name}")
         with console_progress(pairs, "negative pairs", not progress, key="pairs", unit="pairs") as bar:

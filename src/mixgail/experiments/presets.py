@@ -2,7 +2,8 @@
 
 Data sizes (state-action pairs) are the paper's, scaled to the env. The paper used two scales:
 TORCS (Tables I-II: GAIL 48,798 expert pairs) and the RC car (Table III: GAIL 4,510). Each env
-has a base, the GAIL expert-pair count it plays the role of:
+has a base, the GAIL expert-pair count it plays the role of (``base_pairs`` in its profile,
+:mod:`mixgail.envs.profiles`, as are its budgets and training defaults):
 
     mixgail/RCCar-v0   4,510   (the RC car experiment)
     mixgail/Racing-v0  12,200  (the TORCS experiments, at a quarter of their size)
@@ -27,35 +28,41 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
 
 PAPER_TORCS_GAIL_PAIRS = 48_798
 PAPER_RC_GAIL_PAIRS = 4_510
 PAPER_MG_EXPERT, PAPER_MG_NEGATIVE = 24_588, 24_339  # Table I's MixGAIL data (TORCS)
 
-ENV_BASE_PAIRS = {
-    "mixgail/RCCar-v0": PAPER_RC_GAIL_PAIRS,
-    "mixgail/Racing-v0": 12_200,
-    "mixgail/Torcs-v0": 12_200,
-}
+# The per-env numbers live in each env's profile (mixgail.envs.profiles, declared next to its
+# registration in mixgail.envs); these tables are views of them, kept for code that reads or
+# patches them.
+ENV_BASE_PAIRS = ProfileTable("base_pairs")
+"""GAIL's expert-pair count per env, the base every data size scales from (default 4,510)."""
 
-DEFAULT_STEPS = {
-    "mixgail/RCCar-v0": 200_000, "mixgail/Racing-v0": 1_000_000, "mixgail/Torcs-v0": 1_000_000,
-    "Pendulum-v1": 500_000, "Hopper-v5": 1_000_000,
-}
-"""Env-step budget per run when ``--steps`` is not given."""
+DEFAULT_STEPS = ProfileTable("default_steps")
+"""Env-step budget per run when ``--steps`` is not given (default 500,000)."""
 
-DEFAULT_TRAIN = {
-    # RC car: short episodes, a few thousand demo pairs.
-    "mixgail/RCCar-v0": {"num_envs": 16, "rollout_steps": 128, "eval_every": 4_096},
-    "mixgail/Racing-v0": {"num_envs": 16, "rollout_steps": 256, "eval_every": 40_960},
-    # TORCS: 8 simulator processes per run (4 per core here). One Python controller steps them
-    # all, and its per-step cost (policy, bookkeeping) is paid once per batch, so 8 envs train
-    # faster than 2 (bench/torcs_speed.py).
-    "mixgail/Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "eval_every": 40_960},
-}
+DEFAULT_TRAIN = ProfileTable("train_defaults")
 """Training defaults per env, merged under each method's own overrides. Evaluation is the
 env's protocol (10 fixed episodes; mixgail.evaluation) for every preset."""
+
+NEGATIVE_TRAIN_STEPS = ProfileTable("negative_train_steps")
+"""Budget of the short PPO run whose under-trained checkpoints drive the negative demos
+(default 100,000)."""
+
+EXPERT_TRAIN_STEPS = ProfileTable("expert_train_steps")
+"""Envs without a scripted driver: the budget of the PPO expert (``mixgail expert``'s preset
+for the env) whose best-evaluated policy makes the expert data, as the paper's TORCS expert
+(default 1,000,000)."""
+
+NEGATIVE_CRITERION = ProfileTable("negative_criterion")
+"""How negative episodes are selected per env (default ``crashed_only``: a crash, or any
+termination before the time limit on envs that report no crash flag)."""
+
+GENERIC_STEPS = 500_000
+"""The budget of a preset run on an env whose profile sets none."""
 
 
 @dataclass(frozen=True)
@@ -107,8 +114,9 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
         raise MixgailError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}")
     if pairs is not None and not (isinstance(pairs, int) and pairs >= 2):
         raise MixgailError(f"pairs must be an int >= 2, got {pairs!r}")
-    base = pairs or ENV_BASE_PAIRS.get(env, PAPER_RC_GAIL_PAIRS)
-    budget = int(steps) if steps is not None else DEFAULT_STEPS.get(env, 500_000)
+    profile = env_profile(env)
+    base = pairs or profile.base_pairs or PAPER_RC_GAIL_PAIRS
+    budget = int(steps) if steps is not None else profile.default_steps or GENERIC_STEPS
     if budget <= 0:
         raise MixgailError(f"steps must be > 0, got {budget}")
     if name == "table3":
@@ -148,22 +156,3 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
         title = "Table II: MixGAIL at expert:negative ratios 8:2, 7:3, 5:5 (equal total pairs)"
     return Preset(name=name, title=f"{title} on {env}", env=env, methods=methods, steps=budget,
                   env_kwargs=dict(env_kwargs or {}))
-
-NEGATIVE_TRAIN_STEPS = {
-    "mixgail/RCCar-v0": 60_000, "mixgail/Racing-v0": 300_000, "mixgail/Torcs-v0": 300_000, "Pendulum-v1": 100_000,
-    "Hopper-v5": 300_000,
-}
-"""Budget of the short PPO run whose under-trained checkpoints drive the negative demos."""
-
-EXPERT_TRAIN_STEPS = {"Pendulum-v1": 300_000, "Hopper-v5": 1_000_000}
-"""Envs without a scripted driver: the budget of the PPO expert (``mixgail expert``'s preset
-for the env) whose best-evaluated policy makes the expert data, as the paper's TORCS expert."""
-
-NEGATIVE_CRITERION: dict[str, dict[str, Any]] = {
-    # Pendulum never ends an episode early, so a failure is a low return: the swing-up
-    # expert scores about -150 on the evaluation episodes and uniform random torques about
-    # -1,200; below -700 the pendulum spends most of the episode away from upright.
-    "Pendulum-v1": {"max_return": -700.0},
-}
-"""How negative episodes are selected per env (default ``crashed_only``: a crash, or any
-termination before the time limit on envs that report no crash flag)."""

@@ -15,15 +15,18 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from mixgail.envs.profiles import env_profile
 from mixgail.errors import MixgailError
 from mixgail.experiments.datasets import dataset_path, describe, expert_dataset, expert_source, negative_dataset
-from mixgail.experiments.presets import DEFAULT_TRAIN, NEGATIVE_TRAIN_STEPS, Preset
+from mixgail.experiments.presets import Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
 from mixgail.trainers.config import AdversarialConfig
 
 RECORDED_ONLY = ("eval_seeds", "score_reference")
 """config.json keys that a run derives from its config and data, not settings of the preset."""
+GENERIC_NEGATIVE_TRAIN_STEPS = 100_000
+"""The under-trained PPO run's budget on an env whose profile sets none."""
 
 
 def prepare_data(
@@ -43,7 +46,7 @@ def prepare_data(
         if method.negative_pairs:
             key = ("negative", method.negative_pairs)
             if key not in paths:
-                steps = NEGATIVE_TRAIN_STEPS.get(preset.env, 100_000)
+                steps = env_profile(preset.env).negative_train_steps or GENERIC_NEGATIVE_TRAIN_STEPS
                 paths[key] = negative_dataset(
                     preset.env, method.negative_pairs, data_dir, steps, log=log, env_kwargs=preset.env_kwargs,
                     progress=progress,
@@ -62,7 +65,8 @@ def make_specs(
     specs = []
     for method in preset.methods:
         for seed in range(seeds):
-            fields: dict[str, Any] = {**DEFAULT_TRAIN.get(preset.env, {}), **method.overrides, **(overrides or {})}
+            defaults = env_profile(preset.env).train_defaults or {}
+            fields: dict[str, Any] = {**defaults, **method.overrides, **(overrides or {})}
             fields.update(
                 label=method.label, algo=method.algo, env=preset.env, steps=preset.steps, seed=seed,
                 env_kwargs=dict(preset.env_kwargs),

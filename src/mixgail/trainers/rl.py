@@ -30,7 +30,8 @@ from mixgail.algos.trpo import TRPOConfig, trpo_step
 from mixgail.checkpoint import load_checkpoint, save_checkpoint
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.rollout import RolloutState, collect_rollout
-from mixgail.envs.make import make_vec_env, resolve_env_id
+from mixgail.envs.make import canonical_env_id, make_vec_env, resolve_env_id
+from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
 from mixgail.evaluation import EVAL_SEED, EvalProtocol, evaluate
 from mixgail.logging import RunLogger
@@ -129,13 +130,13 @@ class ExpertConfig:
 
     @classmethod
     def for_env(cls, env: str, **overrides: Any) -> ExpertConfig:
-        """The defaults, then the env's preset (:data:`EXPERT_PRESETS`), then ``overrides``.
+        """The defaults, then the env's preset (its profile's ``expert_preset``), then ``overrides``.
 
         ``overrides`` are field names; ``ppo`` / ``trpo`` accept dicts of their fields, which
         update the preset's values rather than replacing them.
         """
         data = asdict(cls(env=env))
-        preset = EXPERT_PRESETS.get(env.removeprefix("mixgail/"), {})
+        preset = env_profile(canonical_env_id(env)).expert_preset or {}
         for source in (preset, overrides):
             for key, value in source.items():
                 if key in ("ppo", "trpo") and isinstance(value, dict):
@@ -155,24 +156,10 @@ class ExpertConfig:
         return cls(**kwargs)
 
 
-EXPERT_PRESETS: dict[str, dict[str, Any]] = {
-    # Pendulum: short credit assignment (gamma 0.9) and many small PPO steps; with these,
-    # both PPO and TRPO pass -200 well within 300k env steps (tests/trainers/test_rl.py trains it for 40k).
-    "Pendulum-v1": {"gamma": 0.9, "lr": 1e-3, "ppo": {"minibatch_size": 64},
-                    "critic_epochs": 10, "critic_minibatch": 64},
-    # RCCar: the progress reward sums to 1 over a run; PPO finishes the corridor in ~40k steps.
-    "RCCar-v0": {"num_envs": 16, "rollout_steps": 256},
-    # Racing: 2000-step episodes; bigger batches and minibatches for throughput.
-    "Racing-v0": {"num_envs": 32, "rollout_steps": 256, "ppo": {"minibatch_size": 1024},
-                  "eval_every": 100_000},
-    # TORCS: 0.02 s steps, so gamma 0.99 looks only ~2 s ahead: PPO then learns to race flat
-    # out and leaves the track at g-track-1's first hard corner every time (return ~150k at
-    # 1-2M steps). 0.998 (~10 s) brakes for it: full 5,000-step episodes at 86-90% of the
-    # scripted driver's return from 0.9M steps. 8 TORCS processes per run (4 per core here).
-    "Torcs-v0": {"num_envs": 8, "rollout_steps": 256, "gamma": 0.998,
-                 "eval_every": 100_000},
-}
-"""Per-env tuned values applied by :meth:`ExpertConfig.for_env` (and so by ``mixgail expert``)."""
+EXPERT_PRESETS = ProfileTable("expert_preset", strip_namespace="mixgail/")
+"""Per-env tuned values applied by :meth:`ExpertConfig.for_env` (and so by ``mixgail expert``):
+a view of the profiles' ``expert_preset`` (:mod:`mixgail.envs.profiles`), keyed ``RCCar-v0``,
+``Pendulum-v1``, ..."""
 
 
 # ------------------------------------------------------------------ the trainer
