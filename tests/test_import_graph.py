@@ -141,12 +141,12 @@ def test_the_graph_sees_the_package() -> None:
     assert len(graph) > 50
     assert "mixgail.rewards.cor_exact" in graph["mixgail.rewards.cor_knn"]
     assert "mixgail.envs.scripted" in graph["mixgail.drive"]
-    assert "mixgail.envs.racing_driver" in graph["mixgail.envs.scripted"]  # inside a function
+    assert "mixgail.trainers.rl" in graph["mixgail.experiments.datasets"]  # inside a function
     assert graph["mixgail.drive"].get("mixgail.envs") == 0  # the parent package of envs.render
     assert "mixgail.drive" not in graph["mixgail.envs.render"]  # only in its __getattr__
     module_level = _graph(with_function_imports=False)
     assert "mixgail.rewards.cor_knn" in module_level["mixgail.rewards.constraint"]
-    assert "mixgail.envs.racing_driver" not in module_level["mixgail.envs.scripted"]
+    assert "mixgail.trainers.rl" not in module_level["mixgail.experiments.datasets"]
 
 
 def test_find_cycle_reports_a_cycle() -> None:
@@ -175,6 +175,7 @@ MOVED = [
     ("mixgail.envs.render", "record_policy_gif", "mixgail.drive"),
     ("mixgail.envs.render", "write_animation", "mixgail.drive"),
     ("mixgail.envs.scripted", "pure_pursuit_steering", "mixgail.envs.pursuit"),
+    ("mixgail.envs.scripted", "RCCarScriptedDriver", "mixgail.envs.rccar_driver"),
     ("mixgail.envs.torcs.install", "Check", "mixgail.envs.torcs.doctor"),
     ("mixgail.envs.torcs.install", "doctor", "mixgail.envs.torcs.doctor"),
     ("mixgail.rewards.constraint", "compile_kernel", "mixgail.rewards.cor_exact"),
