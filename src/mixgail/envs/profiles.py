@@ -132,12 +132,13 @@ class ProfileTable(MutableMapping[str, Any]):
 
     def _env_id(self, key: str) -> str:
         """The profile key behind a table key (``RCCar-v0`` -> ``mixgail/RCCar-v0``)."""
-        if self.strip_namespace and f"{self.strip_namespace}{key}" in _PROFILES:
-            return f"{self.strip_namespace}{key}"
-        return key
+        ns = self.strip_namespace
+        if ns and key.startswith(ns):
+            raise KeyError(f"{key!r}: this table's keys have no {ns!r} prefix")
+        return f"{ns}{key}" if ns and f"{ns}{key}" in _PROFILES else key
 
     def __getitem__(self, key: str) -> Any:
-        profile = _PROFILES.get(self._env_id(key))
+        profile = _PROFILES.get(self._env_id(key)) if isinstance(key, str) else None
         value = None if profile is None else getattr(profile, self.field)
         if value is None:
             raise KeyError(key)

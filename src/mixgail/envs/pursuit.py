@@ -1,7 +1,7 @@
 """Pure-pursuit steering on a track's centre line, the steering law of the scripted drivers.
 
-:mod:`mixgail.envs.scripted` (RCCar-v0, and the dispatcher of all scripted drivers) and
-:mod:`mixgail.envs.racing_driver` (Racing-v0) both steer with it.
+:mod:`mixgail.envs.rccar_driver` (RCCar-v0) and :mod:`mixgail.envs.racing_driver`
+(Racing-v0) both steer with it.
 """
 
 from __future__ import annotations
