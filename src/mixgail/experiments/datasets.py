@@ -1,9 +1,9 @@
 """The demonstration data of an experiment, made once and shared by all its runs.
 
 - Expert data: the env's scripted driver (the stand-in for the paper's human driver and PPO
-  expert) for the built-in envs; for any other env a PPO expert trained on the true reward
-  (the profile's ``expert_train_steps``; its best-evaluated policy, driven deterministically), as the
-  paper's TORCS expert.
+  expert) for the envs whose profile names one (the built-in envs); for any other env a PPO
+  expert trained on the true reward (the profile's ``expert_train_steps``; its best-evaluated
+  policy, driven deterministically), as the paper's TORCS expert.
 - Negative data, as the paper makes it: drives of an *under-trained* policy that fail. A
   short PPO run on the true reward writes checkpoints; each is evaluated, and the one that
   gets furthest while still failing in most episodes is kept (it fails where the task is
