@@ -547,7 +547,7 @@ class AdversarialTrainer:
         if not path.exists():
             raise MixgailError(f"nothing to resume: {path} does not exist")
         state = load_checkpoint(path, kind=CHECKPOINT_KIND)
-        saved = AdversarialConfig.from_dict(state["config"])
+        saved = AdversarialConfig.from_saved(state["config"])
         # The budget may grow, and the backend may change: a run's result depends on its seed and
         # number of workers, not on where they run (docs/scaling.md).
         same = {"steps": saved.steps, "rollout_backend": saved.rollout_backend}
