@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import socket
+import time
 from types import ModuleType
 from typing import Any
 
@@ -53,18 +54,20 @@ def _host_port(address: str) -> tuple[str, int] | None:
 
 def probe(address: str, timeout: float | None = None) -> None:
     """Raise a one-line MixgailError unless a gRPC server answers at ``address`` within
-    ``timeout`` seconds per step (default :data:`CONNECT_TIMEOUT_S`; ``auto`` and ``local`` are
+    ``timeout`` seconds in all (default :data:`CONNECT_TIMEOUT_S`; ``auto`` and ``local`` are
     left to Ray, which answers those at once)."""
     target = _host_port(address)
     if target is None:
         return
     timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
+    deadline = time.monotonic() + timeout  # one bound for the whole probe, not one per step
     try:
         with socket.create_connection(target, timeout=timeout) as sock:
-            sock.settimeout(timeout)
+            sock.settimeout(max(deadline - time.monotonic(), 1e-3))
             sock.sendall(_HTTP2_PREFACE)
             head = b""
             while len(head) < 9:  # a frame header: length (3), type (1), flags (1), stream (4)
+                sock.settimeout(max(deadline - time.monotonic(), 1e-3))
                 chunk = sock.recv(9 - len(head))
                 if not chunk:
                     break
