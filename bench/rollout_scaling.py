@@ -22,7 +22,7 @@ env step), so the rate is 1 / (1 / (W * r_w) + c): it saturates at 1 / c, half o
 W = 1 / (c * r_w) workers, and is learner-bound beyond. For a 64-core cluster: W = 63 (one core
 for the learner). Evaluation (in the learner, every eval_every steps) is left out here.
 
-    python bench/rollout_scaling.py [--rounds 12] [--envs Torcs-v0,Racing-v0]
+    python bench/rollout_scaling.py [--rounds 12] [--envs Torcs-v0,Racing-v0] [--note TEXT]
 
 Prints the figures and the load average, writes bench/results/rollout_scaling.json.
 """
@@ -146,12 +146,14 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=12, help="timed iterations per configuration")
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--envs", default="Torcs-v0,Racing-v0")
+    parser.add_argument("--note", default="", help="what else ran on the machine (recorded in the JSON)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "rollout_scaling.json"))
     args = parser.parse_args()
     torch.set_num_threads(1)
     result: dict = {
         "command": "python3 bench/rollout_scaling.py " + " ".join(sys.argv[1:]),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
+        "note": args.note,
         "target_torcs_speedup": 1.7,
         "envs": {},
     }
