@@ -7,12 +7,9 @@ One iteration reads top to bottom like the paper's Algorithm 1, each step a smal
              ->  policy step (line 4: TRPO, or PPO)  ->  critic fits (V_D, V_C; eq. 11)
              ->  eta schedule (line 5; eqs. 12-13)  ->  log / evaluate / checkpoint
 
-The methods differ only in their reward terms and discriminator loss:
-
-- ``gail``: terms (gail,), plain discriminator loss.
-- ``mixgail``: terms (gail, cor), plain discriminator loss, CoR weighted by eta.
-- ``mixgail-gradient``: terms (gail,), the negative demonstrations enter the discriminator's
-  loss with weight eta (eqs. 15-16).
+The methods differ only in what :mod:`mixgail.trainers.factories` picks for them: their reward
+terms (each with its critic head), the weight schedule ``{term: weight}`` and the
+discriminator's loss; the loop reads those and never a method's name.
 
 The policy step is the run's :class:`mixgail.algos.policy_optimizer.PolicyOptimizer`
 (``config.optimizer``: trpo, the paper's, or ppo); it sees the combined advantage only.
@@ -39,7 +36,6 @@ import torch
 
 from mixgail.algos.bc import bc_pretrain
 from mixgail.algos.critic_fit import fit_critic
-from mixgail.algos.eta import next_eta
 from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
@@ -51,16 +47,12 @@ from mixgail.nets.critic import MultiHeadCritic
 from mixgail.nets.discriminator import Discriminator
 from mixgail.nets.policy import Policy
 from mixgail.rewards.constraint import ConstraintReward
-from mixgail.rewards.gail import (
-    absorbing_bootstrap,
-    discriminator_loss,
-    discriminator_stats,
-    gail_reward,
-    gradient_affecting_loss,
-)
+from mixgail.rewards.gail import discriminator_stats
+from mixgail.rewards.term import RewardContext, RewardTerm
 from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
 from mixgail.trainers.common import combine_advantages, head_advantages, policy_inputs
 from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.factories import make_terms, method_spec
 from mixgail.trainers.optimizers import make_policy_optimizer
 from mixgail.trainers.rollouts import make_rollouts
 from mixgail.trainers.scaling import score_reference_for_run
@@ -194,21 +186,16 @@ class AdversarialTrainer:
             self.negative_obs = _t(self.negative.obs)
             self.negative_actions = _t(self.policy.to_actor(self.negative.actions)).clamp(-1, 1)
             self.negative_terminated = torch.as_tensor(self.negative.terminated)
-        self.cor = (
-            ConstraintReward(
-                expert.states, self.negative.states, alpha=config.alpha, form=config.cor_form,
-                method=config.cor_method, seed=config.seed,
-            )
-            if config.algo == "mixgail"
-            else None
-        )
+        # The method's parts (trainers/factories.py): its reward terms, in the order of the
+        # advantage sum, D's loss, and the weight schedule.
+        self.method = method_spec(config.algo)
+        self.terms: list[RewardTerm] = make_terms(config, expert, self.negative)
+        self.weights = self.method.make_weights(config)
 
         # Loop state (all of it goes into the checkpoint).
-        self.eta = float(config.eta0) if config.algo != "gail" else 0.0
         self.iteration = 0
         self.env_steps = 0
         self.next_eval = 0
-        self.prev_initial_values: dict[str, float] | None = None
         self.disc_gen = torch.Generator().manual_seed(config.seed + 1)
         self.critic_gen = torch.Generator().manual_seed(config.seed + 2)
         self.rollouts.start(config.seed, self.policy)
@@ -313,8 +300,27 @@ class AdversarialTrainer:
 
     @property
     def term_weights(self) -> dict[str, float]:
-        """The weight of each reward term in the advantage: gail 1, cor eta (eq. 10)."""
-        return {"gail": 1.0, "cor": self.eta} if "cor" in self.config.reward_terms else {"gail": 1.0}
+        """The weight of each reward term in the advantage (MixGAIL: gail 1, cor eta; eq. 10)."""
+        return self.weights.weights()
+
+    @property
+    def eta(self) -> float:
+        """The weight schedule's eta (MixGAIL: CoR's weight; gradient-affecting: the negatives')."""
+        return self.weights.eta
+
+    @property
+    def prev_initial_values(self) -> dict[str, float] | None:
+        """Mean critic values at s0 after the previous iteration (the conditional eta rule)."""
+        return getattr(self.weights, "prev_initial_values", None)
+
+    @property
+    def cor(self) -> ConstraintReward | None:
+        """The CoR of the run's ``cor`` term, if it has one."""
+        term = self._term("cor")
+        return getattr(term, "cor", None) if term is not None else None
+
+    def _term(self, name: str) -> RewardTerm | None:
+        return next((term for term in self.terms if term.name == name), None)
 
     @property
     def will_checkpoint(self) -> bool:
@@ -354,14 +360,13 @@ class AdversarialTrainer:
                 if cfg.absorbing:
                     logits_p = self._with_absorbing(logits_p, policy_terminated[idx])
                     logits_e = self._with_absorbing(logits_e, self.expert_terminated[e_idx])
-                if cfg.algo == "mixgail-gradient":
+                logits_n = None
+                if self.method.disc_negatives:  # eq. 16: a negative minibatch of the same size
                     n_idx = torch.randint(len(self.negative_obs), (size,), generator=self.disc_gen)
                     logits_n = self.disc(self.negative_obs[n_idx], self.negative_actions[n_idx])
                     if cfg.absorbing:
                         logits_n = self._with_absorbing(logits_n, self.negative_terminated[n_idx])
-                    loss = gradient_affecting_loss(logits_p, logits_e, logits_n, self.eta)
-                else:
-                    loss = discriminator_loss(logits_p, logits_e)
+                loss = self.method.disc_loss(logits_p, logits_e, logits_n, self.eta)
                 self.disc_opt.zero_grad()
                 loss.backward()
                 self.disc_opt.step()
@@ -376,46 +381,30 @@ class AdversarialTrainer:
         return torch.cat([logits, self.disc.absorbing_logits(int(terminated.sum()))])
 
     def add_rewards(self, batch: RolloutBatch, obs: torch.Tensor, actions: torch.Tensor) -> dict[str, float]:
-        """The reward terms, an explicit step before the advantages (eq. 10)."""
+        """The reward terms, an explicit step before the advantages (eq. 10): each term's reward
+        ``(N,)`` goes into its buffer slot, its stats under ``reward/<name>_``.
+
+        ``obs (N, D)`` raw and ``actions (N, A)`` actor-space, flattened time-major from ``batch``.
+        """
+        ctx = RewardContext(batch, obs, actions, self.disc)
         stats: dict[str, float] = {}
-        if self.config.reward_form == "env":  # the sanity check: the true reward drives the loop
-            r_gail = batch.rewards["env"].reshape(-1).astype(np.float32)
-        else:
-            with torch.no_grad():
-                r_gail = gail_reward(self.disc(obs, actions), self.config.reward_form).numpy()
-                if self.config.absorbing:  # DAC: terminated steps enter the absorbing state
-                    r_abs = float(gail_reward(self.disc.absorbing_logits(1), self.config.reward_form)[0])
-                    r_gail = absorbing_bootstrap(r_gail, batch.terminated.reshape(-1), r_abs, self.config.gamma)
-                    stats["reward/gail_absorbing"] = r_abs
-        batch.add_reward("gail", r_gail)
-        stats.update({"reward/gail_mean": float(r_gail.mean()), "reward/cor_mean": math.nan, "eta": self.eta})
-        if self.cor is not None:
-            cor = self.cor(obs.numpy()).astype(np.float32)
-            batch.add_reward("cor", cor - np.float32(self.config.cor_offset))
-            stats["reward/cor_mean"] = float(cor.mean())
+        for term in self.terms:
+            stats.update({f"reward/{term.name}_{k}": v for k, v in term.update(ctx).items()})
+            rewards, term_stats = term.compute(ctx)
+            batch.add_reward(term.name, rewards)
+            stats.update({f"reward/{term.name}_{k}": v for k, v in term_stats.items()})
+        stats["eta"] = self.eta  # the eta this iteration's advantage and D's loss used
         return stats
 
     def update_eta(self) -> dict[str, float]:
-        """Algorithm 1 line 5: the eta schedule, once per policy step."""
-        cfg = self.config
-        stats: dict[str, float] = {}
-        if cfg.algo == "gail":
-            return stats
-        dv_gail = dv_cor = None
-        if cfg.eta_schedule == "conditional" and "cor" in cfg.reward_terms:
+        """Algorithm 1 line 5: the weight schedule, once per policy step (eqs. 12-13 for the
+        conditional rule, which reads the critic heads at the fixed initial states s0)."""
+        initial_values = None
+        if self.weights.needs_initial_values:
             with torch.no_grad():
                 values = self.critic(self.policy.normalizer(_t(self.initial_obs)))
-            now = {name: float(v.mean()) for name, v in values.items()}
-            if self.prev_initial_values is not None:
-                dv_gail = now["gail"] - self.prev_initial_values["gail"]
-                dv_cor = now["cor"] - self.prev_initial_values["cor"]
-                stats.update({"eta/delta_v_gail": dv_gail, "eta/delta_v_cor": dv_cor})
-            self.prev_initial_values = now
-            if dv_gail is None:
-                return stats
-        schedule = cfg.eta_schedule if cfg.algo == "mixgail" or cfg.eta_schedule != "conditional" else "exponential"
-        self.eta = next_eta(self.eta, str(schedule), cfg.eta_decay, dv_gail, dv_cor)
-        return stats
+            initial_values = {name: float(v.mean()) for name, v in values.items()}
+        return self.weights.step(initial_values)
 
     @property
     def _env_kwargs(self) -> dict[str, Any]:
@@ -497,20 +486,22 @@ class AdversarialTrainer:
             "disc": self.disc.state_dict(),
             "disc_opt": self.disc_opt.state_dict(),
             "policy_optimizer": self.policy_optimizer.state_dict(),
-            "eta": self.eta,
+            **self.weights.state_dict(),  # "eta", "prev_initial_values"
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "next_eval": self.next_eval,
             "elapsed": self.elapsed,
-            "prev_initial_values": self.prev_initial_values,
             "rng": get_rng_state(),
             "disc_gen": self.disc_gen.get_state(),
             "critic_gen": self.critic_gen.get_state(),
             # The rollout's state: "rollout" and "env_state" for the own env, one entry per
             # worker in "rollout_workers" with rollout workers (trainers/rollouts.py).
             **self.rollouts.state_dict(),
-            # CoR's standardisation and, for method knn, its cluster index: built once per run.
-            "cor": self.cor.state_dict() if self.cor is not None else None,
+            # Each reward term's own state under its name (CoR's standardisation and, for method
+            # knn, its cluster index: built once per run); "cor" is None without a CoR term, as
+            # checkpoints have always had it.
+            "cor": None,
+            **{term.name: term.state_dict() for term in self.terms},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -521,14 +512,14 @@ class AdversarialTrainer:
         self.disc_opt.load_state_dict(state["disc_opt"])
         # Checkpoints from before the optimiser interface hold none (TRPO keeps no state).
         self.policy_optimizer.load_state_dict(state.get("policy_optimizer") or {})
-        self.eta = float(state["eta"])
+        self.weights.load_state_dict(state)
         self.iteration = int(state["iteration"])
         self.env_steps = int(state["env_steps"])
         self.next_eval = int(state["next_eval"])
         self.elapsed = float(state["elapsed"])
-        self.prev_initial_values = state["prev_initial_values"]
-        if state.get("cor") is not None:
-            self.cor = ConstraintReward.from_state_dict(state["cor"])
+        for term in self.terms:
+            if state.get(term.name) is not None:
+                term.load_state_dict(state[term.name])
         set_rng_state(state["rng"])
         self.disc_gen.set_state(state["disc_gen"])
         self.critic_gen.set_state(state["critic_gen"])

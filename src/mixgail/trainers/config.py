@@ -17,17 +17,15 @@ from mixgail.errors import MixgailError
 from mixgail.rewards.constraint import FORMS as COR_FORMS
 from mixgail.rewards.constraint import METHODS as COR_METHODS
 from mixgail.rewards.gail import REWARD_FORMS
+from mixgail.trainers.factories import METHODS, check_terms, method_spec
 from mixgail.trainers.optimizers import OPTIMIZERS
 
-ALGOS = ("gail", "mixgail", "mixgail-gradient")
-_COR_FIELDS = ("alpha", "cor_form", "cor_method", "cor_offset")
-UNUSED_FIELDS = {
-    "gail": ("eta0", "eta_schedule", "eta_decay", "negative", *_COR_FIELDS),
-    "mixgail": (),
-    "mixgail-gradient": _COR_FIELDS,
-}
-"""Fields a method does not read: left out of its run's config.json (GAIL's
-would otherwise list eta0 and eta_schedule), kept in the checkpoint so that --resume compares whole configs."""
+ALGOS = tuple(METHODS)
+"""The built-in methods (:data:`mixgail.trainers.factories.METHODS`)."""
+UNUSED_FIELDS = {algo: spec.unused_fields for algo, spec in METHODS.items()}
+"""Fields a method does not read (its ``MethodSpec.unused_fields``): left out of its run's
+config.json (GAIL's would otherwise list eta0 and eta_schedule), kept in the checkpoint so that
+--resume compares whole configs."""
 
 UNUSED_OPTIMIZER_FIELDS = {
     name: tuple(f for other, entry in OPTIMIZERS.items() if other != name for f in entry.fields)
@@ -91,7 +89,7 @@ class AdversarialConfig:
     """Initial weight eta of the CoR term (mixgail) or of the negative term (mixgail-gradient)."""
     eta_schedule: str | None = None
     """constant | exponential | conditional (default: conditional for mixgail, exponential for
-    mixgail-gradient, as in the paper's TORCS experiments)."""
+    mixgail-gradient, as in the paper's TORCS experiments; conditional needs mixgail's CoR critic)."""
     eta_decay: float = 0.98
     """epsilon: eta <- epsilon * eta when the schedule decays."""
     alpha: float = 1.0
@@ -194,14 +192,14 @@ class AdversarialConfig:
         self.policy_hidden = tuple(int(h) for h in self.policy_hidden)
         self.critic_hidden = tuple(int(h) for h in self.critic_hidden)
         self.disc_hidden = tuple(int(h) for h in self.disc_hidden)
-        if self.eta_schedule is None:
-            self.eta_schedule = "exponential" if self.algo == "mixgail-gradient" else "conditional"
+        if self.eta_schedule is None and self.algo in METHODS:
+            self.eta_schedule = METHODS[self.algo].default_eta_schedule
         self.validate()
 
     def validate(self) -> None:
         """Raise :class:`MixgailError` (one line) for any invalid value."""
-        if self.algo not in ALGOS:
-            raise MixgailError(f"unknown algo {self.algo!r}; known: {', '.join(ALGOS)}")
+        spec = method_spec(self.algo)
+        check_terms(spec.terms)
         if self.steps <= 0:
             raise MixgailError(f"steps must be > 0, got {self.steps}")
         if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha > 0):
@@ -209,6 +207,10 @@ class AdversarialConfig:
         if not (isinstance(self.eta0, (int, float)) and math.isfinite(self.eta0) and self.eta0 >= 0):
             raise MixgailError(f"eta must be >= 0, got {self.eta0}")
         validate_eta(self.eta0, str(self.eta_schedule), self.eta_decay)
+        if self.eta_schedule == "conditional" and not spec.conditional_eta and "eta_schedule" not in spec.unused_fields:
+            # Eqs. 12-13 compare V_D with the critic of the eta-weighted term; this method has none.
+            raise MixgailError(f"eta schedule conditional needs a CoR critic (eqs. 12-13), which {self.algo} "
+                               "does not have; use exponential or constant")
         if self.cor_form not in COR_FORMS:
             raise MixgailError(f"unknown CoR form {self.cor_form!r}; known: {', '.join(COR_FORMS)}")
         if self.cor_method not in COR_METHODS:
@@ -276,12 +278,12 @@ class AdversarialConfig:
     @property
     def uses_negative(self) -> bool:
         """Whether the method consumes negative demonstrations."""
-        return self.algo in ("mixgail", "mixgail-gradient")
+        return method_spec(self.algo).uses_negative
 
     @property
     def reward_terms(self) -> tuple[str, ...]:
-        """Reward terms = critic heads = log prefixes (``gail``, ``cor``)."""
-        return ("gail", "cor") if self.algo == "mixgail" else ("gail",)
+        """Reward terms = critic heads = log prefixes (``gail``, ``cor``), the method's."""
+        return method_spec(self.algo).terms
 
     @property
     def iteration_steps(self) -> int:
@@ -297,7 +299,7 @@ class AdversarialConfig:
     def run_dict(self) -> dict[str, Any]:
         """What the run's config.json records: :meth:`to_dict` without the fields the method
         and the policy optimiser do not use (``UNUSED_FIELDS``, ``UNUSED_OPTIMIZER_FIELDS``)."""
-        unused = (*UNUSED_FIELDS.get(self.algo, ()), *UNUSED_OPTIMIZER_FIELDS.get(self.optimizer, ()))
+        unused = (*method_spec(self.algo).unused_fields, *UNUSED_OPTIMIZER_FIELDS.get(self.optimizer, ()))
         return {k: v for k, v in self.to_dict().items() if k not in unused}
 
     @classmethod

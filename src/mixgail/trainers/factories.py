@@ -1,0 +1,146 @@
+"""The factories that pick, per method, its reward terms, critic heads, weights and D's loss.
+
+A method (``AdversarialConfig.algo``) is one :class:`MethodSpec` line in :data:`METHODS`; a
+reward term is one factory line in :data:`TERMS` (docs/DESIGN.md, "Adding a reward term").
+The adversarial loop reads both and never branches on a method's name.
+
+- ``gail``: terms (gail,), fixed weights, the plain discriminator loss.
+- ``mixgail``: terms (gail, cor), ``{gail: 1, cor: eta}`` on eta's schedule (eqs. 10, 12-13).
+- ``mixgail-gradient``: terms (gail,), negatives in D's loss with weight eta (eqs. 15-16).
+
+The policy optimiser (TRPO or PPO) is picked separately (:mod:`mixgail.trainers.optimizers`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import torch
+
+from mixgail.algos.weights import EtaWeights, FixedWeights
+from mixgail.errors import MixgailError
+from mixgail.rewards.constraint import ConstraintReward
+from mixgail.rewards.cor_term import CorTerm
+from mixgail.rewards.gail import discriminator_loss, gradient_affecting_loss
+from mixgail.rewards.gail_term import GailTerm
+from mixgail.rewards.term import RewardTerm
+
+if TYPE_CHECKING:
+    from mixgail.algos.weights import WeightSchedule
+    from mixgail.data.demonstrations import Demonstrations
+    from mixgail.trainers.config import AdversarialConfig
+
+TermFactory = Callable[["AdversarialConfig", "Demonstrations", "Demonstrations | None"], RewardTerm]
+"""(config, expert, negative) -> the run's term (negative None for a method without negatives)."""
+
+
+class DiscLoss(Protocol):
+    def __call__(self, logits_policy: torch.Tensor, logits_expert: torch.Tensor,
+                 logits_negative: torch.Tensor | None, eta: float) -> torch.Tensor:
+        """The scalar loss of one discriminator minibatch; logits (M,) each."""
+
+
+def _make_gail(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
+    return GailTerm(config.reward_form, config.absorbing, config.gamma)
+
+
+def _make_cor(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
+    if negative is None:
+        raise MixgailError("the cor reward term needs a negative dataset (--negative PATH)")
+    cor = ConstraintReward(expert.states, negative.states, alpha=config.alpha, form=config.cor_form,
+                           method=config.cor_method, seed=config.seed)
+    return CorTerm(cor, config.cor_offset)
+
+
+TERMS: dict[str, TermFactory] = {
+    "gail": _make_gail,
+    "cor": _make_cor,
+}
+"""Reward term name -> factory. The name keys the buffer slot, the critic head, the weight and
+the log prefix."""
+
+
+def _plain_loss(logits_policy: torch.Tensor, logits_expert: torch.Tensor,
+                logits_negative: torch.Tensor | None, eta: float) -> torch.Tensor:
+    return discriminator_loss(logits_policy, logits_expert)  # Algorithm 1 line 3
+
+
+def _negative_loss(logits_policy: torch.Tensor, logits_expert: torch.Tensor,
+                   logits_negative: torch.Tensor | None, eta: float) -> torch.Tensor:
+    assert logits_negative is not None
+    return gradient_affecting_loss(logits_policy, logits_expert, logits_negative, eta)  # eq. 16
+
+
+_COR_FIELDS = ("alpha", "cor_form", "cor_method", "cor_offset")
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """What one adversarial method is made of."""
+
+    terms: tuple[str, ...]
+    """Reward terms (names in :data:`TERMS`) = critic heads, in the order of the advantage sum."""
+    make_weights: Callable[[AdversarialConfig], WeightSchedule]
+    """The run's weight schedule ``{term: weight}`` (and eta)."""
+    disc_loss: DiscLoss = _plain_loss
+    """The discriminator's minibatch loss."""
+    disc_negatives: bool = False
+    """Whether each discriminator minibatch also draws negatives (for ``disc_loss``)."""
+    uses_negative: bool = False
+    """Whether the method consumes negative demonstrations."""
+    unused_fields: tuple[str, ...] = ()
+    """Config fields the method does not read: left out of its config.json."""
+    default_eta_schedule: str = "conditional"
+    """eta_schedule when the config leaves it None."""
+    conditional_eta: bool = True
+    """Whether the conditional eta rule applies (it needs the critic of the eta-weighted term)."""
+
+
+def _eta_weights(term: str | None) -> Callable[[AdversarialConfig], WeightSchedule]:
+    def make(config: AdversarialConfig) -> WeightSchedule:
+        return EtaWeights(term, config.eta0, str(config.eta_schedule), config.eta_decay)
+
+    return make
+
+
+METHODS: dict[str, MethodSpec] = {
+    "gail": MethodSpec(
+        ("gail",), lambda config: FixedWeights({"gail": 1.0}),
+        unused_fields=("eta0", "eta_schedule", "eta_decay", "negative", *_COR_FIELDS),
+    ),
+    "mixgail": MethodSpec(("gail", "cor"), _eta_weights("cor"), uses_negative=True),
+    "mixgail-gradient": MethodSpec(
+        ("gail",), _eta_weights(None), _negative_loss, disc_negatives=True, uses_negative=True,
+        unused_fields=_COR_FIELDS, default_eta_schedule="exponential", conditional_eta=False,
+    ),
+}
+"""``AdversarialConfig.algo`` -> its :class:`MethodSpec`."""
+
+
+def method_spec(algo: str) -> MethodSpec:
+    """The spec of ``algo``; a one-line MixgailError for an unknown name."""
+    if algo not in METHODS:
+        raise MixgailError(f"unknown algo {algo!r}; known: {', '.join(METHODS)}")
+    return METHODS[algo]
+
+
+def check_terms(terms: tuple[str, ...]) -> None:
+    """Every name a known reward term, none twice; else a one-line MixgailError."""
+    for name in terms:
+        if name not in TERMS:
+            raise MixgailError(f"unknown reward term {name!r}; known: {', '.join(TERMS)}")
+    if len(set(terms)) != len(terms):
+        raise MixgailError(f"reward terms named twice in {', '.join(terms)}")
+
+
+def make_terms(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> list[RewardTerm]:
+    """The run's reward terms, in the method's order."""
+    terms = method_spec(config.algo).terms
+    check_terms(terms)
+    made = [TERMS[name](config, expert, negative) for name in terms]
+    for name, term in zip(terms, made):
+        if term.name != name:
+            raise MixgailError(f"the factory of reward term {name!r} made a term named {term.name!r}")
+    return made
