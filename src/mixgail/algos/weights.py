@@ -18,6 +18,8 @@ class WeightSchedule(Protocol):
 
     eta: float
     """The schedule's scalar (logged as ``eta``)."""
+    prev_initial_values: dict[str, float] | None
+    """Mean critic values at s0 after the previous step (the conditional rule's memory)."""
 
     @property
     def needs_initial_values(self) -> bool:
@@ -44,6 +46,7 @@ class FixedWeights:
     def __init__(self, weights: dict[str, float]) -> None:
         self._weights = dict(weights)
         self.eta = 0.0
+        self.prev_initial_values: dict[str, float] | None = None
 
     def weights(self) -> dict[str, float]:
         return dict(self._weights)

@@ -47,6 +47,7 @@ from mixgail.nets.critic import MultiHeadCritic
 from mixgail.nets.discriminator import Discriminator
 from mixgail.nets.policy import Policy
 from mixgail.rewards.constraint import ConstraintReward
+from mixgail.rewards.cor_term import CorTerm
 from mixgail.rewards.gail import discriminator_stats
 from mixgail.rewards.term import RewardContext, RewardTerm
 from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
@@ -311,16 +312,12 @@ class AdversarialTrainer:
     @property
     def prev_initial_values(self) -> dict[str, float] | None:
         """Mean critic values at s0 after the previous iteration (the conditional eta rule)."""
-        return getattr(self.weights, "prev_initial_values", None)
+        return self.weights.prev_initial_values
 
     @property
     def cor(self) -> ConstraintReward | None:
         """The CoR of the run's ``cor`` term, if it has one."""
-        term = self._term("cor")
-        return getattr(term, "cor", None) if term is not None else None
-
-    def _term(self, name: str) -> RewardTerm | None:
-        return next((term for term in self.terms if term.name == name), None)
+        return next((term.cor for term in self.terms if isinstance(term, CorTerm)), None)
 
     @property
     def will_checkpoint(self) -> bool:
