@@ -27,15 +27,38 @@ def demo(
         run_demo(out, quick=quick, workers=workers or None, show_progress=not quiet)
 
 
+# Options shared by `experiment` and `tune` (one sweep each).
+_ENV = typer.Option("mixgail/RCCar-v0", "--env", help="Env id.")
+_STEPS = typer.Option(0, "--steps", help="Env steps per run (default: the env's preset budget).")
+_BACKEND = typer.Option("local", "--backend", help="local (process pool) | ray.")
+_ADDRESS = typer.Option("", "--address", help="Ray cluster address (default: a local Ray instance).")
+_WORKERS = typer.Option(0, "--workers", help="Local pool size (default: one per core).")
+
+
+def _check_sweep_options(seeds: int, steps: int, backend: str, pairs: int) -> None:
+    """The one-line errors for the sweep options ``experiment`` and ``tune`` share."""
+    from mixgail.errors import MixgailError
+    from mixgail.experiments.sweep import BACKENDS
+
+    if seeds <= 0:
+        raise MixgailError(f"--seeds must be > 0, got {seeds}")
+    if steps < 0:
+        raise MixgailError(f"--steps must be > 0, got {steps}")
+    if backend not in BACKENDS:
+        raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    if pairs < 0 or pairs == 1:
+        raise MixgailError(f"--pairs must be >= 2, got {pairs}")
+
+
 @app.command()
 def experiment(
     preset: str = typer.Argument(..., help="table1 | table2 | table3 (the paper's tables) | matrix (GAIL vs MixGAIL with the defaults vs with the paper's settings)."),
-    env: str = typer.Option("mixgail/RCCar-v0", "--env", help="Env id."),
+    env: str = _ENV,
     seeds: int = typer.Option(5, "--seeds", help="Seeds per method."),
-    steps: int = typer.Option(0, "--steps", help="Env steps per run (default: the env's preset budget)."),
-    backend: str = typer.Option("local", "--backend", help="local (process pool) | ray."),
-    address: str = typer.Option("", "--address", help="Ray cluster address (default: a local Ray instance)."),
-    workers: int = typer.Option(0, "--workers", help="Local pool size (default: one per core)."),
+    steps: int = _STEPS,
+    backend: str = _BACKEND,
+    address: str = _ADDRESS,
+    workers: int = _WORKERS,
     out: Path = typer.Option(..., "--out", help="Experiment directory (rerun to skip finished runs and resume)."),
     pairs: int = typer.Option(0, "--pairs", help="GAIL's expert pairs, the base every data size scales from (default: the env's; 48798 = the paper's TORCS sizes)."),
     settings: list[str] = typer.Option([], "--set", help="KEY=VALUE: a training setting for every run (e.g. cor_method=knn, max_kl=0.02); repeatable."),
@@ -49,18 +72,10 @@ def experiment(
     from mixgail.experiments.presets import make_preset
     from mixgail.experiments.report import render_markdown
     from mixgail.experiments.runner import run_experiment
-    from mixgail.experiments.sweep import BACKENDS
     from mixgail.errors import MixgailError
     from mixgail.outputs import check_output, claim_output
 
-    if seeds <= 0:
-        raise MixgailError(f"--seeds must be > 0, got {seeds}")
-    if steps < 0:
-        raise MixgailError(f"--steps must be > 0, got {steps}")
-    if backend not in BACKENDS:
-        raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
-    if pairs < 0 or pairs == 1:
-        raise MixgailError(f"--pairs must be >= 2, got {pairs}")
+    _check_sweep_options(seeds, steps, backend, pairs)
     check_output(out, "directory")  # reused, but never a file or a path under one
     chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
     if paper and preset == "matrix":
@@ -90,12 +105,12 @@ def experiment(
 def tune(
     preset: str = typer.Argument(..., help="The preset whose methods are tuned: table1 | table2 | table3 | matrix."),
     grid: list[str] = typer.Option([], "--grid", help="KEY=V1,V2,...: values to try for a training setting (e.g. max_kl=0.005,0.01,0.02); repeatable, the search is their full product."),
-    env: str = typer.Option("mixgail/RCCar-v0", "--env", help="Env id."),
+    env: str = _ENV,
     seeds: int = typer.Option(3, "--seeds", help="Seeds per method and grid point."),
-    steps: int = typer.Option(0, "--steps", help="Env steps per run (default: the env's preset budget)."),
-    backend: str = typer.Option("local", "--backend", help="local (process pool) | ray."),
-    address: str = typer.Option("", "--address", help="Ray cluster address (default: a local Ray instance)."),
-    workers: int = typer.Option(0, "--workers", help="Local pool size (default: one per core)."),
+    steps: int = _STEPS,
+    backend: str = _BACKEND,
+    address: str = _ADDRESS,
+    workers: int = _WORKERS,
     out: Path = typer.Option(..., "--out", help="Tuning directory (rerun to skip finished runs and resume)."),
     pairs: int = typer.Option(0, "--pairs", help="GAIL's expert pairs, the base every data size scales from (default: the env's)."),
     settings: list[str] = typer.Option([], "--set", help="KEY=VALUE: a setting shared by every run; repeatable."),
@@ -108,18 +123,10 @@ def tune(
     from mixgail.envs.make import resolve_env_id
     from mixgail.errors import MixgailError
     from mixgail.experiments.presets import make_preset
-    from mixgail.experiments.sweep import BACKENDS
     from mixgail.experiments.tuning import TUNING_FILE, check_grid, run_tuning
     from mixgail.outputs import check_output, claim_output
 
-    if seeds <= 0:
-        raise MixgailError(f"--seeds must be > 0, got {seeds}")
-    if steps < 0:
-        raise MixgailError(f"--steps must be > 0, got {steps}")
-    if backend not in BACKENDS:
-        raise MixgailError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
-    if pairs < 0 or pairs == 1:
-        raise MixgailError(f"--pairs must be >= 2, got {pairs}")
+    _check_sweep_options(seeds, steps, backend, pairs)
     check_output(out, "directory")
     chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
     searched = parse_grid(grid, chosen)
