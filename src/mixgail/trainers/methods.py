@@ -77,7 +77,7 @@ class GAIL(_Method):
 
 
 class MixGAIL(_Method):
-    """MixGAIL: -log D + eta * CoR(s, s_E, s_N), two critics, eta schedule, TRPO (Algorithm 1)."""
+    """MixGAIL: -log D + eta * (CoR(s, s_E, s_N) - cor_offset), two critics, eta schedule, TRPO (Algorithm 1)."""
 
     algo = "mixgail"
 
