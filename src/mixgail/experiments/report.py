@@ -52,6 +52,8 @@ class Run:
     path: Path
     label: str
     algo: str
+    env: str
+    """The env id from config.json ("" when it has none)."""
     seed: int
     budget: float
     scale: str
@@ -107,6 +109,7 @@ def read_run(path: Path) -> Run:
         path=path,
         label=str(config.get("label") or config.get("algo", "run")),
         algo=str(config.get("algo", "")),
+        env=str(config.get("env", "")),
         seed=int(config.get("seed", 0)),
         budget=float(config.get("steps", steps[-1])),
         scale=_scale_text(config),

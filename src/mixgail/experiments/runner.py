@@ -56,6 +56,13 @@ def prepare_data(
     return paths
 
 
+def planned_data(preset: Preset, out: Path) -> dict[tuple[str, int], Path]:
+    """Where :func:`prepare_data` will put each dataset of ``preset``, without making any: the
+    run configs can then be checked against existing runs before any data is made."""
+    return {(label, pairs): dataset_path(out / "data", label, pairs)
+            for m in preset.methods for label, pairs in (("expert", m.expert_pairs), ("negative", m.negative_pairs))}
+
+
 def make_specs(
     preset: Preset, seeds: int, out: Path, data: dict[tuple[str, int], Path], overrides: dict[str, Any] | None = None
 ) -> list[RunSpec]:
@@ -156,9 +163,7 @@ def run_experiment(
     out.mkdir(parents=True, exist_ok=True)
     log(preset.title)
     # Checked before any data is made: a changed preset is refused at once.
-    planned = {(label, pairs): dataset_path(out / "data", label, pairs)
-               for m in preset.methods for label, pairs in (("expert", m.expert_pairs), ("negative", m.negative_pairs))}
-    check_existing_runs(make_specs(preset, seeds, out, planned, overrides), force=force, log=log)
+    check_existing_runs(make_specs(preset, seeds, out, planned_data(preset, out), overrides), force=force, log=log)
     data = prepare_data(preset, out, log, progress=show_progress)
     specs = make_specs(preset, seeds, out, data, overrides)
     log(f"{len(specs)} runs ({len(preset.methods)} methods x {seeds} seeds, {preset.steps:,} env steps each) "

@@ -9,6 +9,7 @@ anything is made.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 from typing import Any
 
@@ -108,9 +109,6 @@ def parse_grid(items: list[str], preset: Preset) -> dict[str, list[object]]:
         except ValueError:  # words among them (knn,exact): each item on its own
             values = [_value(v.strip()) for v in text.split(",")]
         grid[key] = [typed_setting(key, v, "--grid") for v in values]
-    for combo in (dict(zip(grid, vs)) for vs in zip(*grid.values())):
-        _check(preset, combo)
-    for key, values in grid.items():  # each value on its own too (zip stops at the shortest list)
-        for v in values:
-            _check(preset, {key: v})
+    for point in itertools.product(*grid.values()):  # every point the search will run
+        _check(preset, dict(zip(grid, point)))
     return grid

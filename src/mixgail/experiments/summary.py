@@ -10,12 +10,11 @@ above 0.5, "behind" when its upper bound is below 0.5, else "no significant diff
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from mixgail.errors import MixgailError
-from mixgail.experiments.report import Report, build_report
+from mixgail.experiments.report import build_report
 from mixgail.experiments.statistics import Estimate, probability_of_improvement_estimate
 
 TARGET_POI = 0.75
@@ -46,15 +45,6 @@ class Comparison:
         return "no significant difference"
 
 
-def _env(directory: Path, report: Report) -> str:
-    for runs in report.runs.values():
-        try:
-            return str(json.loads((runs[0].path / "config.json").read_text())["env"])
-        except (OSError, ValueError, KeyError):
-            break
-    return directory.name
-
-
 def compare(directory: str | Path) -> list[Comparison]:
     """Every method of the experiment in ``directory`` against its GAIL baseline, and MixGAIL
     against MixGAIL (paper) where both are there."""
@@ -63,7 +53,7 @@ def compare(directory: str | Path) -> list[Comparison]:
     baselines = [label for label, runs in report.runs.items() if runs[0].algo == "gail"]
     if not baselines:
         raise MixgailError(f"{directory}: no GAIL runs to compare with")
-    env = _env(directory, report)
+    env = next(iter(report.runs.values()))[0].env or directory.name
     by_label = {s.label: s for s in report.summaries}
     pairs = [(label, baselines[0]) for label in report.runs if label not in baselines]
     if "MixGAIL" in report.runs and "MixGAIL (paper)" in report.runs:
@@ -94,8 +84,7 @@ def render_summary(comparisons: list[Comparison], method: str = "MixGAIL") -> st
             f"{c.auc.value:.3f} / {c.baseline_auc.value:.3f} | {c.poi_auc.text(2)} | {c.poi_final.text(2)} | "
             f"{c.verdict} |"
         )
-    against_gail = [c for c in comparisons if c.method == method and c.baseline != "MixGAIL (paper)"
-                    and not c.baseline.startswith("MixGAIL")]
+    against_gail = [c for c in comparisons if c.method == method and not c.baseline.startswith("MixGAIL")]
     met = [c.env for c in against_gail if c.poi_auc.value >= TARGET_POI and c.poi_auc.low > 0.5]
     behind = [c.env for c in against_gail if c.verdict == "behind"]
     lines += [

@@ -30,10 +30,9 @@ from typing import Any
 
 from mixgail.checkpoint import atomic_write_text
 from mixgail.errors import MixgailError
-from mixgail.experiments.datasets import dataset_path
 from mixgail.experiments.presets import Preset
-from mixgail.experiments.report import build_report, write_report
-from mixgail.experiments.runner import check_existing_runs, make_specs, prepare_data
+from mixgail.experiments.report import Report, write_report
+from mixgail.experiments.runner import check_existing_runs, make_specs, planned_data, prepare_data
 from mixgail.experiments.sweep import RunResult, run_sweep
 
 TUNING_FILE = "tuning.json"
@@ -107,8 +106,7 @@ def run_tuning(
     out.mkdir(parents=True, exist_ok=True)
     log(f"tuning {preset.title}: {len(points)} grid point(s) x {len(preset.methods)} methods x {seeds} seeds, "
         f"{preset.steps:,} env steps each")
-    planned = {(label, pairs): dataset_path(out / "data", label, pairs)
-               for m in preset.methods for label, pairs in (("expert", m.expert_pairs), ("negative", m.negative_pairs))}
+    planned = planned_data(preset, out)
     point_specs = [make_specs(preset, seeds, out / point_name(p), planned, {**(overrides or {}), **p}) for p in points]
     check_existing_runs([s for specs in point_specs for s in specs], force=force, log=log)
     data = prepare_data(preset, out, log, progress=show_progress)
@@ -117,20 +115,19 @@ def run_tuning(
     for r in results:
         if r.status == "failed":
             log(f"FAILED {r.run_dir}: {r.message}")
-    for p in points:
-        write_report(out / point_name(p), title=f"{preset.title}, {point_name(p)}")
-    summary = summarise_tuning(preset, points, seeds, out, overrides or {})
+    reports = [write_report(out / point_name(p), title=f"{preset.title}, {point_name(p)}") for p in points]
+    summary = summarise_tuning(preset, points, reports, seeds, overrides or {})
     atomic_write_text(out / TUNING_FILE, json.dumps(summary, indent=2) + "\n")
     atomic_write_text(out / "tuning.md", render_tuning(summary))
     return summary, results
 
 
-def summarise_tuning(preset: Preset, points: list[dict[str, Any]], seeds: int, out: Path,
+def summarise_tuning(preset: Preset, points: list[dict[str, Any]], reports: list[Report], seeds: int,
                      overrides: dict[str, Any]) -> dict[str, Any]:
-    """Every point's IQM AUC and final score per method, and each method's best point."""
+    """Every point's IQM AUC and final score per method (``reports[i]`` is ``points[i]``'s), and
+    each method's best point."""
     rows = []
-    for p in points:
-        report = build_report(out / point_name(p))
+    for p, report in zip(points, reports, strict=True):
         scores = {}
         for method in preset.methods:
             stats = report.statistics.get(method.label)

@@ -307,7 +307,7 @@ class AdversarialConfig:
         """The config a checkpoint or config.json recorded: a field it lacks (the run predates
         the field) takes the value such runs ran with (:data:`LEGACY_DEFAULTS`), not today's
         default."""
-        return cls.from_dict({**{k: v for k, v in LEGACY_DEFAULTS.items() if k in cls.__dataclass_fields__}, **d})
+        return cls.from_dict({**LEGACY_DEFAULTS, **d})
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AdversarialConfig:
