@@ -11,6 +11,13 @@ after which the policy's normaliser has merged that batch's observations (rows i
 ``t * num_envs + b``), and the same checkpoint calls. Their checkpoint entries differ:
 ``rollout`` and ``env_state`` for the own env (the format checkpoints have always had), one
 ``rollout_workers`` entry per worker otherwise.
+
+Envs without snapshots (``has_env_state`` false) cannot be saved mid-episode. A run that
+resumes exactly ends their episodes at every checkpoint instead: the run driver calls
+:meth:`end_episodes_after_next_collect` before the iteration that ends with a checkpoint, and
+that collect marks every episode still running at its last step as truncated (GAE then
+bootstraps from ``next_obs``) and resets the env with :func:`checkpoint_reset_seed` -- in the
+uninterrupted and in the resumed run alike, so ``--resume`` continues exactly.
 """
 
 from __future__ import annotations
@@ -29,8 +36,38 @@ from mixgail.envs.make import EnvSource, make_vec_env
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
 
+RESET_SEED_STRIDE = 7919
+"""The env reset at (or, without cut episodes, on resuming from) the checkpoint of iteration i
+uses seed ``seed + RESET_SEED_STRIDE * i``."""
 
-class OwnEnv:
+
+def checkpoint_reset_seed(seed: int, iteration: int) -> int:
+    """The seed the envs are reset with at the checkpoint that ends ``iteration``."""
+    return int(seed) + RESET_SEED_STRIDE * int(iteration)
+
+
+class _EpisodeCut:
+    """The checkpoint-time episode cut shared by both rollout sources (see the module docstring)."""
+
+    _cut_seed: int | None = None
+
+    def end_episodes_after_next_collect(self, seed: int) -> None:
+        """The next :meth:`collect` truncates every unfinished episode at its last step and then
+        resets the env with ``seed`` (the sampling generator and the step count carry on)."""
+        self._cut_seed = int(seed)
+
+    def _cut_episodes(self, batch: RolloutBatch) -> None:
+        if self._cut_seed is None:
+            return
+        batch.truncated[-1] |= ~batch.terminated[-1]
+        seed, self._cut_seed = self._cut_seed, None
+        self.restart(seed)
+
+    def restart(self, seed: int) -> None:
+        raise NotImplementedError
+
+
+class OwnEnv(_EpisodeCut):
     """The learner's own vector env of ``num_envs`` sub-envs."""
 
     def __init__(self, source: EnvSource, num_envs: int, env_kwargs: dict[str, Any]) -> None:
@@ -51,7 +88,9 @@ class OwnEnv:
     def collect(self, policy: Policy, num_steps: int) -> tuple[RolloutBatch, dict[str, float]]:
         """T = ``num_steps`` steps of every sub-env; the normaliser is updated after them."""
         assert self.state is not None
-        return collect_rollout(self.env, policy, num_steps, self.state), {}
+        batch = collect_rollout(self.env, policy, num_steps, self.state)
+        self._cut_episodes(batch)
+        return batch, {}
 
     def restart(self, seed: int) -> None:
         """Reset the env with ``seed``; the sampling generator and the step count carry on."""
@@ -74,28 +113,40 @@ class OwnEnv:
         }
 
     def load_state_dict(self, state: dict[str, Any], reset_seed: int) -> None:
-        """Restore :meth:`state_dict`; an env without a snapshot is reset with ``reset_seed``,
-        the seed it was reset with at the checkpoint."""
+        """Restore :meth:`state_dict`; an env without a snapshot is reset with ``reset_seed``.
+
+        A run that cuts episodes at checkpoints reset its env with that seed at the
+        checkpoint, so the same reset continues it exactly. In a run that does not (expert
+        runs), the saved episodes cannot continue: they start again from that reset, with the
+        sampling generator and step count restored. ``state["rollout"]`` may then lack the
+        episode entries (``obs``, ...): expert ``state.pt`` files from before the run driver
+        hold only ``rollout_generator`` and ``env_steps``, which the expert trainer passes here.
+        """
         assert self.state is not None
         roll = state["rollout"]
-        self.state.obs = roll["obs"].numpy().copy()
-        self.state.episode_return = roll["episode_return"].numpy().copy()
-        self.state.episode_length = roll["episode_length"].numpy().copy()
-        if roll["generator"] is not None and self.state.generator is not None:
-            self.state.generator.set_state(roll["generator"])
-        self.state.env_steps = int(roll["env_steps"])
         if state.get("env_state") is not None:
             if not self.has_env_state:
                 raise MixgailError("the checkpoint holds an env state but this env cannot restore one")
             self.env.set_state(state["env_state"])
-        else:  # the env was reset at the checkpoint; do the same reset again
+            self.state.obs = roll["obs"].numpy().copy()
+            self.state.episode_return = roll["episode_return"].numpy().copy()
+            self.state.episode_length = roll["episode_length"].numpy().copy()
+        elif "obs" in roll:  # the env was reset at the checkpoint; do the same reset again
             self.env.reset(seed=reset_seed)
+            self.state.obs = roll["obs"].numpy().copy()
+            self.state.episode_return = roll["episode_return"].numpy().copy()
+            self.state.episode_length = roll["episode_length"].numpy().copy()
+        else:  # episodes were not cut at the checkpoint: they start again
+            self.state = RolloutState.start(self.env, seed=reset_seed, generator=self.state.generator)
+        if roll["generator"] is not None and self.state.generator is not None:
+            self.state.generator.set_state(roll["generator"])
+        self.state.env_steps = int(roll["env_steps"])
 
     def close(self) -> None:
         self.env.close()
 
 
-class Workers:
+class Workers(_EpisodeCut):
     """``workers`` rollout workers on ``backend``, the sub-envs split by :func:`split_envs`.
 
     Worker w steps sub-envs ``first_w .. first_w + B_w - 1`` of the run; their batches are
@@ -135,6 +186,7 @@ class Workers:
         batch = concatenate_envs([b for b, _ in results])
         # Exactly the own env's update: the same rows in the same order, once per iteration.
         policy.normalizer.update(batch.obs.reshape(-1, batch.obs.shape[-1]))
+        self._cut_episodes(batch)
         return batch, {"time/workers_s": float(np.max([seconds for _, seconds in results]))}
 
     def restart(self, seed: int) -> None:
