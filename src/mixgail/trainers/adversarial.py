@@ -5,7 +5,7 @@ One iteration reads top to bottom like the paper's Algorithm 1, each step a smal
     rollout  ->  discriminator step (line 3)  ->  rewards (eq. 10: -log D, CoR)
              ->  advantages per critic head (GAE)  ->  A = A_D + eta * A_C
              ->  policy step (line 4: TRPO, or PPO)  ->  critic fits (V_D, V_C; eq. 11)
-             ->  eta schedule (line 5; eqs. 12-13)  ->  log / evaluate / checkpoint
+             ->  eta schedule (line 5; eqs. 12-13)
 
 The methods differ only in what :mod:`mixgail.trainers.factories` picks for them: their reward
 terms (each with its critic head), the weight schedule ``{term: weight}`` and the
@@ -17,16 +17,17 @@ The policy step is the run's :class:`mixgail.algos.policy_optimizer.PolicyOptimi
 The rollout comes from the learner's own vector env or, with ``config.rollout_workers = N``,
 from N rollout workers (local processes or Ray actors) that get the weights every iteration
 (:mod:`mixgail.trainers.rollouts`, docs/scaling.md); everything after the rollout runs here.
+
+Evaluation, the log, checkpoints and resume are the run driver's
+(:mod:`mixgail.trainers.driver`): :meth:`AdversarialTrainer.iterate` is one iteration and
+nothing else; :meth:`~AdversarialTrainer.train` and :meth:`~AdversarialTrainer.resume` hand the
+trainer to its :class:`~mixgail.trainers.driver.RunDriver`.
 """
 
 from __future__ import annotations
 
-import csv
-import json
-import math
 import os
 import time
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,13 +37,11 @@ import torch
 
 from mixgail.algos.bc import bc_pretrain
 from mixgail.algos.critic_fit import fit_critic
-from mixgail.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
 from mixgail.envs.make import EnvSource, canonical_env_id, check_env_source, make_vec_env
 from mixgail.errors import MixgailError
-from mixgail.evaluation import EvalProtocol, eval_protocol, evaluate
-from mixgail.logging import RunLogger
+from mixgail.evaluation import EvalProtocol, eval_protocol
 from mixgail.nets.critic import MultiHeadCritic
 from mixgail.nets.discriminator import Discriminator
 from mixgail.nets.policy import Policy
@@ -50,9 +49,22 @@ from mixgail.rewards.constraint import ConstraintReward
 from mixgail.rewards.cor_term import CorTerm
 from mixgail.rewards.gail import discriminator_stats
 from mixgail.rewards.term import RewardContext, RewardTerm
-from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
+from mixgail.seeding import seed_everything
 from mixgail.trainers.common import combine_advantages, head_advantages, policy_inputs
 from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.driver import (
+    Attributes,
+    ConfigLearner,
+    Evaluation,
+    GeneratorState,
+    GlobalRNG,
+    RolloutsState,
+    RunDriver,
+    RunPlan,
+    StateParts,
+    train_or_resume,
+    truncate_progress,
+)
 from mixgail.trainers.factories import make_terms, method_spec
 from mixgail.trainers.optimizers import make_policy_optimizer
 from mixgail.trainers.rollouts import make_rollouts
@@ -84,7 +96,7 @@ class _PhaseClock:
         return {f"time/{phase}_s": seconds for phase, seconds in self._laps.items()}
 
 
-class AdversarialTrainer:
+class AdversarialTrainer(ConfigLearner):
     """Runs one adversarial imitation method on one env with one seed.
 
     Args:
@@ -117,7 +129,7 @@ class AdversarialTrainer:
         ray_address: str | None = None,
     ) -> None:
         config.validate()
-        self.progress = progress
+        self._progress = progress
         self.config = config
         self.env_source = check_env_source(env if env is not None else config.env)
         if config.uses_negative and negative is None:
@@ -193,10 +205,9 @@ class AdversarialTrainer:
         self.terms: list[RewardTerm] = make_terms(config, expert, self.negative)
         self.weights = self.method.make_weights(config)
 
-        # Loop state (all of it goes into the checkpoint).
+        # Loop state (all of it goes into the checkpoint, with the driver's schedule).
         self.iteration = 0
         self.env_steps = 0
-        self.next_eval = 0
         self.disc_gen = torch.Generator().manual_seed(config.seed + 1)
         self.critic_gen = torch.Generator().manual_seed(config.seed + 2)
         self.rollouts.start(config.seed, self.policy)
@@ -209,8 +220,12 @@ class AdversarialTrainer:
             eval_protocol(config.env, config.eval_episodes) if config.env else EvalProtocol("", config.eval_episodes)
         )
         self.score_reference = score_reference_for_run(expert, self.protocol, config.env_kwargs, where=config.expert)
-        self.logger: RunLogger | None = None
-        self.elapsed = 0.0
+        plan = RunPlan(
+            kind=CHECKPOINT_KIND, checkpoint_file=CHECKPOINT_FILE, eval_every=config.eval_every, eval_at_start=True,
+            checkpoint_every=config.checkpoint_every, cut_episodes_at_checkpoints=True,
+        )
+        evaluation = Evaluation(self.env_source, self.protocol, self._env_kwargs, self.score_reference)
+        self.driver = RunDriver(self, plan, evaluation, self.out_dir, progress=self._progress)
 
     def close(self) -> None:
         """End the rollout workers, if any (their envs and simulators with them); the trainer
@@ -222,31 +237,7 @@ class AdversarialTrainer:
     def train(self) -> dict[str, float]:
         """Run until ``config.steps`` env steps; returns the last evaluation's stats and
         ``env_steps``, the steps actually taken (whole iterations: at least ``config.steps``)."""
-        self._open_logger()
-        if self.env_steps >= self.config.steps > 0 and self.iteration > 0:
-            warnings.warn(
-                f"nothing to train: the run is at {self.env_steps:,} env steps, the budget is "
-                f"{self.config.steps:,}; give a larger number of steps to train further",
-                stacklevel=3,
-            )
-        if self.iteration == 0 and self.env_steps == 0:
-            if self.config.bc_epochs > 0:
-                bc_pretrain(self.policy, self.expert, epochs=self.config.bc_epochs, seed=self.config.seed)
-            self._log(self._evaluate(), {})
-        last: dict[str, float] = {}
-        while self.env_steps < self.config.steps:
-            started = time.perf_counter()
-            stats = self.iterate()
-            self.elapsed += time.perf_counter() - started
-            stats["time/sps"] = self.config.iteration_steps / max(time.perf_counter() - started, 1e-9)
-            evaluation: dict[str, float] = {}
-            if self.env_steps >= self.next_eval or self.env_steps >= self.config.steps:
-                evaluation = self._evaluate()
-                last = evaluation
-            self._log(evaluation, stats)
-            if self.iteration % self.config.checkpoint_every == 0 or self.env_steps >= self.config.steps:
-                self.save_checkpoint()
-        self._finish()
+        last = self.driver.run()
         return {**last, "env_steps": float(self.env_steps)}
 
     def iterate(self) -> dict[str, float]:
@@ -257,11 +248,6 @@ class AdversarialTrainer:
         clock.lap("rollout")
         self.env_steps += batch.size
         self.iteration += 1
-        if self.will_checkpoint and not self._env_has_state:
-            # An env whose state cannot be saved is reset at every checkpoint instead, in the
-            # uninterrupted run and in a resumed one alike, so that --resume continues exactly.
-            # The episodes cut here are truncations: they bootstrap from next_obs (GAE).
-            batch.truncated[-1] |= ~batch.terminated[-1]
         flat = batch.flat()
         obs = _t(flat.obs)
         policy_actions = _t(self.policy.to_actor(flat.env_actions)).clamp(-1, 1)
@@ -294,8 +280,6 @@ class AdversarialTrainer:
         )
         clock.lap("critics")
         stats.update(self.update_eta())
-        if self.will_checkpoint and not self._env_has_state:
-            self._reset_env_at_checkpoint()
         stats.update(clock.stats())
         return stats
 
@@ -322,19 +306,26 @@ class AdversarialTrainer:
     @property
     def will_checkpoint(self) -> bool:
         """Whether the current iteration ends with a checkpoint."""
-        return self.iteration % self.config.checkpoint_every == 0 or self.env_steps >= self.config.steps
+        return self.driver.checkpoint_due
 
     @property
-    def _env_has_state(self) -> bool:
-        return self.rollouts.has_env_state
+    def progress(self) -> Callable[[dict[str, Any]], None] | None:
+        """The sink given every logged row (None: quiet)."""
+        return self.driver.progress
 
-    def _reset_env_at_checkpoint(self) -> None:
-        self.rollouts.restart(self._checkpoint_reset_seed)
+    @progress.setter
+    def progress(self, sink: Callable[[dict[str, Any]], None] | None) -> None:
+        self.driver.progress = sink
 
     @property
-    def _checkpoint_reset_seed(self) -> int:
-        """The seed the envs are reset with at the checkpoint of the current iteration."""
-        return self.config.seed + 7919 * self.iteration
+    def elapsed(self) -> float:
+        """Seconds of training and evaluation so far (``time/elapsed``)."""
+        return self.driver.elapsed
+
+    @property
+    def next_eval(self) -> int:
+        """The env steps at which the next scheduled evaluation is due."""
+        return self.driver.next_eval
 
     # ------------------------------------------------------------------ the steps
     def update_discriminator(
@@ -418,132 +409,108 @@ class AdversarialTrainer:
         return np.asarray(obs, dtype=np.float32)
 
     def _evaluate(self) -> dict[str, float]:
-        cfg = self.config
-        while self.next_eval <= self.env_steps:
-            self.next_eval += cfg.eval_every
-        result = evaluate(self.env_source, self.policy, self.protocol, env_kwargs=self._env_kwargs)
-        ret = float(result["return_mean"])
-        out = {"eval_return": ret, "scaled_performance": self.score_reference.scale(ret)}
-        for key, value in result.items():
-            if key != "return_mean" and isinstance(value, (int, float)):
-                out[f"eval/{key}"] = float(value)
-        return out
+        """Evaluate now (the driver's evaluation: ``eval_return``, ``scaled_performance``, ``eval/*``)."""
+        return self.driver.evaluate()
 
-    def _open_logger(self) -> None:
-        if self.out_dir is None or self.logger is not None:
-            return
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        config = {
+    # ------------------------------------------------------------------ the driver's view
+    @property
+    def steps_done(self) -> int:
+        return self.env_steps
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.config.iteration_steps
+
+    def start(self) -> dict[str, float]:
+        """Before the first iteration: BC pretraining, if configured."""
+        if self.config.bc_epochs > 0:
+            bc_pretrain(self.policy, self.expert, epochs=self.config.bc_epochs, seed=self.config.seed)
+        return {}
+
+    def log_head(self) -> dict[str, float]:
+        """The leading columns of progress.csv (NaN where an iteration has no value)."""
+        nan = float("nan")
+        return {
+            "env_steps": float(self.env_steps), "iteration": float(self.iteration),
+            "eval_return": nan, "scaled_performance": nan, "eta": self.eta,
+            "disc/expert_acc": nan, "disc/policy_acc": nan, "reward/cor_mean": nan,
+            "policy/kl": nan, "time/sps": nan, "time/elapsed": nan,
+        }
+
+    def run_config(self) -> dict[str, Any]:
+        return {
             **self.config.run_dict(),
             "eval_seeds": list(self.protocol.seeds),
             "score_reference": self.score_reference.to_dict(),
         }
-        atomic_write_text(self.out_dir / "config.json", json.dumps(config, indent=2) + "\n")
-        # A later train() call of the same trainer continues its progress.csv.
-        self.logger = RunLogger(self.out_dir, append=self.iteration > 0, sinks=self._sinks)
 
-    @property
-    def _sinks(self) -> list[Callable[[dict[str, Any]], None]]:
-        return [self.progress] if self.progress is not None else []
+    def checkpoint_config(self) -> dict[str, Any]:
+        return self.config.to_dict()
 
-    def _log(self, evaluation: dict[str, float], stats: dict[str, float]) -> None:
-        if self.logger is None and self.progress is None:
-            return
-        row = {
-            "env_steps": float(self.env_steps), "iteration": float(self.iteration),
-            "eval_return": math.nan, "scaled_performance": math.nan, "eta": self.eta,
-            "disc/expert_acc": math.nan, "disc/policy_acc": math.nan, "reward/cor_mean": math.nan,
-            "policy/kl": math.nan, "time/sps": math.nan, "time/elapsed": self.elapsed,
-        }
-        row.update(stats)
-        row.update(evaluation)
-        if self.logger is not None:
-            self.logger.log(row, step=self.env_steps)  # feeds the progress sink
-        elif self.progress is not None:  # a run kept in memory: the sink alone
-            self.progress(row)
-
-    def _finish(self) -> None:
-        if self.out_dir is not None:
-            self.policy.save(self.out_dir / "policy.pt", metadata={
-                "env_steps": self.env_steps, "algo": self.config.algo, "seed": self.config.seed,
-                "label": self.config.label or self.config.algo})  # the GIF caption's method and seed
-        if self.logger is not None:
-            self.logger.close()
-            self.logger = None
-
-    # ------------------------------------------------------------------ checkpoints
-    def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue the run bit-for-bit (weights-only loadable)."""
-        return {
-            "kind": CHECKPOINT_KIND,
-            "config": self.config.to_dict(),
-            "policy": self.policy.state_dict(),
-            "critic": self.critic.state_dict(),
-            "critic_opt": self.critic_opt.state_dict(),
-            "disc": self.disc.state_dict(),
-            "disc_opt": self.disc_opt.state_dict(),
-            "policy_optimizer": self.policy_optimizer.state_dict(),
-            **self.weights.state_dict(),  # "eta", "prev_initial_values"
-            "iteration": self.iteration,
-            "env_steps": self.env_steps,
-            "next_eval": self.next_eval,
-            "elapsed": self.elapsed,
-            "rng": get_rng_state(),
-            "disc_gen": self.disc_gen.get_state(),
-            "critic_gen": self.critic_gen.get_state(),
-            # The rollout's state: "rollout" and "env_state" for the own env, one entry per
-            # worker in "rollout_workers" with rollout workers (trainers/rollouts.py).
-            **self.rollouts.state_dict(),
-            # Each reward term's own state under its name (CoR's standardisation and, for method
-            # knn, its cluster index: built once per run); "cor" is None without a CoR term, as
-            # checkpoints have always had it.
-            "cor": None,
-            **{term.name: term.state_dict() for term in self.terms},
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.policy.load_state_dict(state["policy"])
-        self.critic.load_state_dict(state["critic"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
-        self.disc.load_state_dict(state["disc"])
-        self.disc_opt.load_state_dict(state["disc_opt"])
-        # Checkpoints from before the optimiser interface hold none (TRPO keeps no state).
-        self.policy_optimizer.load_state_dict(state.get("policy_optimizer") or {})
-        self.weights.load_state_dict(state)
-        self.iteration = int(state["iteration"])
-        self.env_steps = int(state["env_steps"])
-        self.next_eval = int(state["next_eval"])
-        self.elapsed = float(state["elapsed"])
-        for term in self.terms:
-            if state.get(term.name) is not None:
-                term.load_state_dict(state[term.name])
-        set_rng_state(state["rng"])
-        self.disc_gen.set_state(state["disc_gen"])
-        self.critic_gen.set_state(state["critic_gen"])
-        # An env without a snapshot was reset at the checkpoint (see iterate): the same reset again.
-        self.rollouts.load_state_dict(state, reset_seed=self._checkpoint_reset_seed)
-
-    def save_checkpoint(self) -> None:
-        if self.out_dir is not None:
-            save_checkpoint(self.out_dir / CHECKPOINT_FILE, self.state_dict())
-
-    def resume(self) -> None:
-        """Continue from ``out_dir/checkpoint.pt``; progress rows after it are dropped."""
-        if self.out_dir is None:
-            raise MixgailError("resume needs an output directory")
-        path = self.out_dir / CHECKPOINT_FILE
-        if not path.exists():
-            raise MixgailError(f"nothing to resume: {path} does not exist")
-        state = load_checkpoint(path, kind=CHECKPOINT_KIND)
+    def check_resumable(self, state: dict[str, Any], path: Path) -> None:
         saved = AdversarialConfig.from_saved(state["config"])
         # The budget may grow, and the backend may change: a run's result depends on its seed and
         # number of workers, not on where they run (docs/scaling.md).
         same = {"steps": saved.steps, "rollout_backend": saved.rollout_backend}
         if saved.to_dict() != {**self.config.to_dict(), **same}:
             raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
-        self.load_state_dict(state)
-        _truncate_progress(self.out_dir / "progress.csv", self.env_steps)
-        self.logger = RunLogger(self.out_dir, append=True, sinks=self._sinks)
+
+    def policy_metadata(self) -> dict[str, Any]:
+        # The GIF caption's method and seed.
+        return {"env_steps": self.env_steps, "algo": self.config.algo, "seed": self.config.seed,
+                "label": self.config.label or self.config.algo}
+
+    def state_parts(self) -> StateParts:
+        """Networks, optimisers, the weight schedule, counters, reward terms, RNGs, rollouts:
+        the entries ``checkpoint.pt`` has always had."""
+        parts = StateParts()
+        for name, part in (("policy", self.policy), ("critic", self.critic), ("critic_opt", self.critic_opt),
+                           ("disc", self.disc), ("disc_opt", self.disc_opt)):
+            parts.add(name, part)
+        # Checkpoints from before the optimiser interface hold none (TRPO keeps no state).
+        parts.add("policy_optimizer", self.policy_optimizer, optional=True)
+        parts.merge(self.weights)  # "eta", "prev_initial_values"
+        parts.merge(Attributes(self, iteration=int, env_steps=int))
+        # Each reward term's own state under its name (CoR's standardisation and, for method
+        # knn, its cluster index: built once per run); "cor" is None without a CoR term, as
+        # checkpoints have always had it.
+        if not any(term.name == "cor" for term in self.terms):
+            parts.merge(_NoCor())
+        for term in self.terms:
+            parts.add(term.name, term, optional=True)
+        parts.add("rng", GlobalRNG())
+        parts.add("disc_gen", GeneratorState(self.disc_gen))
+        parts.add("critic_gen", GeneratorState(self.critic_gen))
+        # The rollout's state: "rollout" and "env_state" for the own env, one entry per worker
+        # in "rollout_workers" with rollout workers (trainers/rollouts.py). An env without a
+        # snapshot was reset at the checkpoint (the driver cuts its episodes): the same reset again.
+        return parts.merge(RolloutsState(self.rollouts, self.config.seed))
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue the run bit-for-bit (weights-only loadable): the
+        driver's checkpoint (:meth:`RunDriver.state_dict`)."""
+        return self.driver.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.driver.load_state_dict(state)
+
+    def save_checkpoint(self) -> None:
+        self.driver.save_checkpoint()
+
+    def resume(self) -> None:
+        """Continue from ``out_dir/checkpoint.pt``; progress rows after it are dropped."""
+        self.driver.resume()
+
+
+class _NoCor:
+    """The ``cor`` entry (None) of a run without a CoR term."""
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"cor": None}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        pass
 
 
 def _check_data_env(expert: Demonstrations, negative: Demonstrations | None, env_id: str) -> None:
@@ -560,22 +527,7 @@ def _check_data_env(expert: Demonstrations, negative: Demonstrations | None, env
 
 def _truncate_progress(path: Path, env_steps: int) -> None:
     """Drop rows logged after the checkpoint (they will be logged again), atomically."""
-    if not path.exists():
-        return
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        return
-    header, body = rows[0], rows[1:]
-    col = header.index("env_steps")
-    kept = [r for r in body if float(r[col]) <= env_steps]
-    import io
-
-    buf = io.StringIO()
-    writer = csv.writer(buf)
-    writer.writerow(header)
-    writer.writerows(kept)
-    atomic_write_text(path, buf.getvalue())
+    truncate_progress(path, env_steps)
 
 
 def train_adversarial(
@@ -597,9 +549,4 @@ def train_adversarial(
     expert = load_demonstrations(config.expert, env=config.env, label="expert")
     negative = load_demonstrations(config.negative, env=config.env, label="negative") if config.uses_negative else None
     trainer = AdversarialTrainer(config, expert, negative, out_dir, progress=progress, ray_address=ray_address)
-    try:
-        if resume:
-            trainer.resume()
-        return trainer.train()
-    finally:
-        trainer.close()
+    return train_or_resume(trainer, resume)
