@@ -1,8 +1,9 @@
 """The expert trainer: PPO or TRPO on the env's true reward.
 
-One iteration reads top to bottom: rollout -> reward (true ``env`` reward, scaled) ->
-advantages (GAE per critic head) -> policy step (PPO or TRPO) -> critic fit (TRPO) ->
-evaluation / checkpoints -> log. The per-iteration helpers live in
+One iteration (:meth:`ExpertTrainer.iterate`) reads top to bottom: rollout -> reward (true
+``env`` reward, scaled) -> advantages (GAE per critic head) -> policy step (PPO or TRPO) ->
+critic fit (TRPO). Evaluation, checkpoints and the log are the run driver's
+(:mod:`mixgail.trainers.driver`). The per-iteration helpers live in
 :mod:`mixgail.trainers.common`, shared with the adversarial trainers.
 
 Outputs in ``out_dir``: ``config.json``, ``progress.csv``, ``tb/`` (TensorBoard),
@@ -27,22 +28,33 @@ import torch
 from mixgail.algos.critic_fit import fit_critic
 from mixgail.algos.ppo import PPOBatch, PPOConfig, ppo_update
 from mixgail.algos.trpo import TRPOConfig, trpo_step
-from mixgail.checkpoint import load_checkpoint, save_checkpoint
 from mixgail.data.buffer import RolloutBatch
-from mixgail.data.rollout import RolloutState, collect_rollout
-from mixgail.envs.make import canonical_env_id, make_vec_env, resolve_env_id
+from mixgail.envs.make import canonical_env_id, resolve_env_id
 from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
-from mixgail.evaluation import EVAL_SEED, EvalProtocol, evaluate
-from mixgail.logging import RunLogger
+from mixgail.evaluation import EVAL_SEED, EvalProtocol
 from mixgail.nets.critic import MultiHeadCritic
 from mixgail.nets.mlp import activation_by_name
 from mixgail.nets.normalizer import ReturnScaler
 from mixgail.nets.policy import Policy
-from mixgail.seeding import get_rng_state, seed_everything, set_rng_state
+from mixgail.seeding import seed_everything
 from mixgail.trainers.common import head_advantages, policy_inputs
+from mixgail.trainers.driver import (
+    Attributes,
+    ConfigLearner,
+    Evaluation,
+    GeneratorState,
+    GlobalRNG,
+    RolloutsState,
+    RunDriver,
+    RunPlan,
+    StateParts,
+    train_or_resume,
+)
+from mixgail.trainers.rollouts import OwnEnv
 
 STATE_KIND = "expert_state"
+STATE_FILE = "state.pt"
 ALGOS = ("ppo", "trpo")
 
 
@@ -163,119 +175,221 @@ a view of the profiles' ``expert_preset`` (:mod:`mixgail.envs.profiles`), keyed 
 
 
 # ------------------------------------------------------------------ the trainer
-@dataclass
-class _Run:
-    """Everything that changes during training (what state.pt holds)."""
+class ExpertTrainer(ConfigLearner):
+    """PPO or TRPO on the env's true reward, one iteration at a time; its run (evaluation, log,
+    checkpoints, ``policy_best.pt``, resume) is the :class:`~mixgail.trainers.driver.RunDriver`'s.
 
-    policy: Policy
-    critic: MultiHeadCritic
-    optimizer: torch.optim.Optimizer
-    shuffle_gen: torch.Generator
-    return_scaler: ReturnScaler
-    iteration: int = 0
-    env_steps: int = 0
-    next_eval: int = 0
-    next_checkpoint: int = 0
-    elapsed: float = 0.0
-    best_eval: float = -math.inf
-    """Best evaluation return so far (``policy_best.pt`` holds that policy)."""
+    Args:
+        config: the run's :class:`ExpertConfig` (validated here).
+        out_dir: the run directory; None keeps the run in memory.
+        progress: a sink given every logged row (None: quiet).
 
+    Resume (``state.pt``, written with every policy checkpoint and at the end) is exact on an
+    env with snapshots (the native batched envs: its state and the unfinished episodes travel in
+    the checkpoint). Episodes of an env without snapshots are not cut at checkpoints (an
+    uninterrupted run stays what it has always been), so a resumed run restarts them, reset
+    with seed ``seed + 7919 * iteration``: deterministic given its history, not bit-identical
+    to an uninterrupted run. ``state.pt`` files from before the run driver resume that way too.
+    Any expert state resumes (``mixgail expert --resume`` checks env, algo and seed first). The
+    trainer holds its env until :meth:`close`.
+    """
 
-def _build(config: ExpertConfig, env: Any) -> _Run:
-    env_id = resolve_env_id(config.env)
-    policy = Policy.for_env(
-        env_id,
-        env.single_observation_space,
-        env.single_action_space,
-        hidden=config.hidden,
-        log_std_init=config.log_std_init,
-        activation=config.activation,
-    )
-    critic = MultiHeadCritic(
-        policy.obs_dim, ["env"], config.hidden, activation_by_name(config.activation)
-    )
-    if config.algo == "ppo":
-        params = list(policy.actor.parameters()) + list(critic.parameters())
-        optimizer: torch.optim.Optimizer = torch.optim.Adam(params, lr=config.lr, eps=1e-5)
-    else:
-        optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
-    shuffle_gen = torch.Generator().manual_seed(config.seed + 1)
-    return _Run(policy, critic, optimizer, shuffle_gen, ReturnScaler(config.num_envs, config.gamma))
-
-
-def _state_dict(config: ExpertConfig, run: _Run, rollout: RolloutState) -> dict[str, Any]:
-    return {
-        "kind": STATE_KIND,
-        "config": asdict(config),
-        "policy": {"config": run.policy.config(), "state_dict": run.policy.state_dict()},
-        "critic": run.critic.state_dict(),
-        "optimizer": run.optimizer.state_dict(),
-        "return_scaler": run.return_scaler.state_dict(),
-        "rng": get_rng_state(),
-        "rollout_generator": rollout.generator.get_state() if rollout.generator else None,
-        "shuffle_generator": run.shuffle_gen.get_state(),
-        "iteration": run.iteration,
-        "env_steps": run.env_steps,
-        "next_eval": run.next_eval,
-        "next_checkpoint": run.next_checkpoint,
-        "elapsed": run.elapsed,
-        "best_eval": run.best_eval,
-    }
-
-
-def _policy_step(config: ExpertConfig, run: _Run, batch: RolloutBatch) -> dict[str, float]:
-    """Rewards -> advantages -> policy step (-> critic fit); returns the stats."""
-    inputs = policy_inputs(run.policy, batch)
-    train_reward = batch.rewards["env"] * np.float32(config.reward_scale)
-    if config.normalize_rewards:
-        train_reward = run.return_scaler.scale(train_reward, batch.terminated, batch.truncated)
-    rewards = {"env": train_reward}
-    advantages, returns, values = head_advantages(
-        run.critic, batch, inputs, rewards, config.gamma, config.lam
-    )
-    adv = torch.from_numpy(advantages["env"].reshape(-1))
-    ret = {"env": torch.from_numpy(returns["env"].reshape(-1))}
-    if config.algo == "ppo":
-        if config.anneal_lr:
-            for group in run.optimizer.param_groups:
-                group["lr"] = config.lr * max(0.0, 1.0 - run.env_steps / config.steps)
-        ppo_batch = PPOBatch(
-            obs_norm=inputs.obs_norm,
-            actions=inputs.actions,
-            old_log_probs=inputs.old_log_probs,
-            advantages=adv,
-            returns=ret,
-            old_values={"env": torch.from_numpy(values["env"].reshape(-1))},
+    def __init__(self, config: ExpertConfig, out_dir: str | Path | None = None,
+                 progress: Callable[[dict[str, Any]], None] | None = None) -> None:
+        config.validate()
+        self.config = config
+        torch.set_num_threads(config.torch_threads)
+        seed_everything(config.seed)
+        self.rollouts = OwnEnv(config.env, config.num_envs, config.env_kwargs)
+        try:
+            self._build(config)
+        except BaseException:
+            self.rollouts.close()
+            raise
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        plan = RunPlan(
+            kind=STATE_KIND, checkpoint_file=STATE_FILE,
+            eval_every=config.eval_every if config.eval_every > 0 else config.steps,
+            checkpoint_every=config.checkpoint_every, checkpoint_unit="steps", keep_best=True,
         )
-        return ppo_update(run.policy.actor, run.critic, run.optimizer, ppo_batch, config.ppo,
-                          generator=run.shuffle_gen)
-    stats = trpo_step(run.policy.actor, inputs.obs_norm, inputs.actions, adv,
-                      inputs.old_log_probs, config.trpo)
-    stats.update(
-        fit_critic(run.critic, inputs.obs_norm, ret, run.optimizer, config.critic_epochs,
-                   config.critic_minibatch, generator=run.shuffle_gen)
-    )
-    return stats
+        evaluation = Evaluation(config.env, _protocol(config), config.env_kwargs, expert_names=True)
+        self.driver = RunDriver(self, plan, evaluation, self.out_dir, progress=progress)
+
+    def _build(self, config: ExpertConfig) -> None:
+        env_id = resolve_env_id(config.env)
+        self.policy = Policy.for_env(
+            env_id,
+            self.rollouts.single_observation_space,
+            self.rollouts.single_action_space,
+            hidden=config.hidden,
+            log_std_init=config.log_std_init,
+            activation=config.activation,
+        )
+        self.critic = MultiHeadCritic(
+            self.policy.obs_dim, ["env"], config.hidden, activation_by_name(config.activation)
+        )
+        if config.algo == "ppo":
+            params = list(self.policy.actor.parameters()) + list(self.critic.parameters())
+            self.optimizer: torch.optim.Optimizer = torch.optim.Adam(params, lr=config.lr, eps=1e-5)
+        else:
+            self.optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+        self.shuffle_gen = torch.Generator().manual_seed(config.seed + 1)
+        self.return_scaler = ReturnScaler(config.num_envs, config.gamma)
+        self.iteration = 0
+        self.env_steps = 0
+        self.rollouts.start(config.seed, self.policy)
+
+    def train(self) -> dict[str, float]:
+        """Train until ``config.steps`` env steps; returns the last evaluation's stats and
+        ``env_steps``. Ends with ``policy.pt``."""
+        last = self.driver.run()
+        return {**last, "env_steps": float(self.env_steps)}
+
+    def resume(self) -> None:
+        """Continue from ``out_dir/state.pt`` (see the class docstring for what is exact)."""
+        self.driver.resume()
+
+    def close(self) -> None:
+        """Close the env."""
+        self.rollouts.close()
+
+    def iterate(self) -> dict[str, float]:
+        """One iteration: rollout -> scaled reward -> GAE -> policy step (-> critic fit)."""
+        t_start = time.perf_counter()
+        batch, _ = self.rollouts.collect(self.policy, self.config.rollout_steps)
+        t_rollout = time.perf_counter()
+        self.env_steps += batch.size
+        self.iteration += 1
+        stats = batch.episode_stats("rollout/")
+        stats.update(self._policy_step(batch))
+        stats.update({"time/rollout_s": t_rollout - t_start, "time/update_s": time.perf_counter() - t_rollout})
+        return stats
+
+    def _policy_step(self, batch: RolloutBatch) -> dict[str, float]:
+        """Rewards -> advantages -> policy step (-> critic fit); returns the stats."""
+        config = self.config
+        inputs = policy_inputs(self.policy, batch)
+        train_reward = batch.rewards["env"] * np.float32(config.reward_scale)
+        if config.normalize_rewards:
+            train_reward = self.return_scaler.scale(train_reward, batch.terminated, batch.truncated)
+        rewards = {"env": train_reward}
+        advantages, returns, values = head_advantages(
+            self.critic, batch, inputs, rewards, config.gamma, config.lam
+        )
+        adv = torch.from_numpy(advantages["env"].reshape(-1))
+        ret = {"env": torch.from_numpy(returns["env"].reshape(-1))}
+        if config.algo == "ppo":
+            if config.anneal_lr:
+                for group in self.optimizer.param_groups:
+                    group["lr"] = config.lr * max(0.0, 1.0 - self.env_steps / config.steps)
+            ppo_batch = PPOBatch(
+                obs_norm=inputs.obs_norm,
+                actions=inputs.actions,
+                old_log_probs=inputs.old_log_probs,
+                advantages=adv,
+                returns=ret,
+                old_values={"env": torch.from_numpy(values["env"].reshape(-1))},
+            )
+            return ppo_update(self.policy.actor, self.critic, self.optimizer, ppo_batch, config.ppo,
+                              generator=self.shuffle_gen)
+        stats = trpo_step(self.policy.actor, inputs.obs_norm, inputs.actions, adv,
+                          inputs.old_log_probs, config.trpo)
+        stats.update(
+            fit_critic(self.critic, inputs.obs_norm, ret, self.optimizer, config.critic_epochs,
+                       config.critic_minibatch, generator=self.shuffle_gen)
+        )
+        return stats
+
+    # ------------------------------------------------------------------ the driver's view
+    @property
+    def steps_done(self) -> int:
+        return self.env_steps
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.config.batch_size
+
+    def start(self) -> dict[str, float]:
+        """The untrained policy as ``checkpoints/policy_0.pt`` (under-trained checkpoints are
+        where negative demonstrations come from)."""
+        if self.out_dir is not None:
+            (self.out_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+            if self.config.checkpoint_every > 0:
+                self._save_snapshot(self.out_dir)
+        return {}
+
+    def log_head(self) -> dict[str, float]:
+        return {"iteration": self.iteration, "env_steps": self.env_steps, "eval_return": math.nan}
+
+    def run_config(self) -> dict[str, Any]:
+        return {**asdict(self.config), "eval_seeds": list(_protocol(self.config).seeds)}
+
+    def checkpoint_config(self) -> dict[str, Any]:
+        return asdict(self.config)
+
+    def policy_metadata(self) -> dict[str, Any]:
+        return {"env_steps": self.env_steps, "algo": self.config.algo, "seed": self.config.seed}
+
+    def on_checkpoint(self, out_dir: Path) -> None:
+        """``checkpoints/policy_<env_steps>.pt`` with every checkpoint (none with ``checkpoint_every = 0``)."""
+        if self.config.checkpoint_every > 0:
+            self._save_snapshot(out_dir)
+
+    def _save_snapshot(self, out_dir: Path) -> None:
+        self.policy.save(out_dir / "checkpoints" / f"policy_{self.env_steps}.pt",
+                         metadata={"env_steps": self.env_steps, "algo": self.config.algo})
+
+    def state_parts(self) -> StateParts:
+        """The entries ``state.pt`` has always had, plus the rollout's (``rollout``, ``env_state``)."""
+        return (
+            StateParts()
+            .add("policy", _PolicyEntry(self.policy))
+            .add("critic", self.critic)
+            .add("optimizer", self.optimizer)
+            .add("return_scaler", self.return_scaler)
+            .add("shuffle_generator", GeneratorState(self.shuffle_gen))
+            .merge(Attributes(self, iteration=int, env_steps=int))
+            .add("rng", GlobalRNG())
+            .merge(_LegacyRollout(RolloutsState(self.rollouts, self.config.seed, episodes_cut=False)))
+        )
+
+
+class _PolicyEntry:
+    """``state.pt``'s ``policy`` entry: the policy's config and weights."""
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"config": self.policy.config(), "state_dict": self.policy.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.policy.load_state_dict(state["state_dict"])
+
+
+class _LegacyRollout:
+    """The rollout entries, reading ``state.pt`` files from before the run driver too: those
+    hold ``rollout_generator`` (the sampling generator) and no episode state, so the episodes
+    start again from the reset of the checkpoint's iteration, as such runs always resumed."""
+
+    def __init__(self, part: RolloutsState) -> None:
+        self.part = part
+
+    def state_dict(self) -> dict[str, Any]:
+        return self.part.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if "rollout" not in state:
+            rollout = {"generator": state["rollout_generator"], "env_steps": state["env_steps"]}
+            state = {**state, "rollout": rollout, "env_state": None}
+        self.part.load_state_dict(state)
 
 
 def _protocol(config: ExpertConfig) -> EvalProtocol:
-    return EvalProtocol(resolve_env_id(config.env), config.eval_episodes, config.eval_seed)
-
-
-def _evaluate(config: ExpertConfig, policy: Policy) -> dict[str, float]:
     # A fixed evaluation seed (far from the training seeds): successive evaluations and all
     # training seeds see the same start states, so curves differ by policy, not by luck of the
     # draw (on Pendulum-v1, 10-episode sets drawn with different seeds differ by ~50 in mean).
-    result = evaluate(config.env, policy, _protocol(config), env_kwargs=config.env_kwargs)
-    stats = {
-        "eval_return": result["return_mean"],
-        "eval/return_std": result["return_std"],
-        "eval/ep_length": result["length_mean"],
-    }
-    for key, value in result.items():
-        if key.endswith("_mean") and key not in ("return_mean", "length_mean"):
-            stats[f"eval/{key[: -len('_mean')]}"] = value
-    return stats
+    return EvalProtocol(resolve_env_id(config.env), config.eval_episodes, config.eval_seed)
 
 
 def train_expert(
@@ -289,109 +403,8 @@ def train_expert(
     ``progress`` is given every logged row (e.g. :class:`mixgail.progress.ConsoleProgress`);
     None keeps the run quiet.
 
-    With ``resume=True`` training continues from ``out_dir/state.pt`` (same config). A resumed
-    run reloads the networks, optimiser and RNG states, but restarts the env episodes (they are
-    reset with seed ``seed + 7919 * iteration``), so it is deterministic given its history
-    without being bit-identical to an uninterrupted run.
+    With ``resume=True`` training continues from ``out_dir/state.pt`` (same config): exact on
+    an env with snapshots; otherwise the episodes restart (see :class:`ExpertTrainer`).
     """
-    config.validate()
-    out_dir = Path(out_dir)
-    torch.set_num_threads(config.torch_threads)
-    seed_everything(config.seed)
-    env = make_vec_env(config.env, config.num_envs, **config.env_kwargs)
-    try:
-        run = _build(config, env)
-        if resume:
-            saved = load_checkpoint(out_dir / "state.pt", kind=STATE_KIND)
-            run.policy.load_state_dict(saved["policy"]["state_dict"])
-            run.critic.load_state_dict(saved["critic"])
-            run.optimizer.load_state_dict(saved["optimizer"])
-            run.return_scaler.load_state_dict(saved["return_scaler"])
-            run.shuffle_gen.set_state(saved["shuffle_generator"])
-            for name in ("iteration", "env_steps", "next_eval", "next_checkpoint", "elapsed"):
-                setattr(run, name, saved[name])
-            run.best_eval = float(saved.get("best_eval", -math.inf))  # older state files lack it
-            set_rng_state(saved["rng"])
-            rollout = RolloutState.start(env, seed=config.seed + 7919 * run.iteration)
-            if saved["rollout_generator"] is not None:
-                rollout.generator = torch.Generator()
-                rollout.generator.set_state(saved["rollout_generator"])
-            rollout.env_steps = run.env_steps
-        else:
-            rollout = RolloutState.start(env, seed=config.seed)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "checkpoints").mkdir(exist_ok=True)
-        logger = RunLogger(out_dir, append=resume, sinks=[progress] if progress is not None else [])
-        logger.write_config({**asdict(config), "eval_seeds": list(_protocol(config).seeds)})
-        with logger:
-            _train_loop(config, run, env, rollout, logger, out_dir)
-    finally:
-        env.close()
-    policy_path = out_dir / "policy.pt"
-    run.policy.save(policy_path, metadata={"env_steps": run.env_steps, "algo": config.algo,
-                                           "seed": config.seed})
-    return policy_path
-
-
-def _train_loop(
-    config: ExpertConfig,
-    run: _Run,
-    env: Any,
-    rollout: RolloutState,
-    logger: RunLogger,
-    out_dir: Path,
-) -> None:
-    ckpt_dir = out_dir / "checkpoints"
-    if config.checkpoint_every > 0 and run.env_steps == 0:
-        run.policy.save(ckpt_dir / "policy_0.pt", metadata={"env_steps": 0, "algo": config.algo})
-        run.next_checkpoint = config.checkpoint_every
-    if run.env_steps == 0:
-        run.next_eval = config.eval_every if config.eval_every > 0 else config.steps
-    while run.env_steps < config.steps:
-        t_start = time.perf_counter()
-        batch = collect_rollout(env, run.policy, config.rollout_steps, rollout)
-        t_rollout = time.perf_counter()
-        run.env_steps += batch.size
-        run.iteration += 1
-        stats = _policy_step(config, run, batch)
-        t_update = time.perf_counter()
-
-        row: dict[str, float] = {"iteration": run.iteration, "env_steps": run.env_steps}
-        final = run.env_steps >= config.steps
-        if run.env_steps >= run.next_eval or final:
-            row.update(_evaluate(config, run.policy))
-            if row["eval_return"] > run.best_eval:
-                # RL curves need not end at their best (PPO on Torcs-v0 leaves the track again
-                # after driving whole episodes): keep the best evaluated policy too.
-                run.best_eval = float(row["eval_return"])
-                run.policy.save(out_dir / "policy_best.pt", metadata={
-                    "env_steps": run.env_steps, "algo": config.algo, "seed": config.seed,
-                    "eval_return": run.best_eval})
-            while run.next_eval <= run.env_steps:
-                run.next_eval += config.eval_every if config.eval_every > 0 else config.steps
-        else:
-            row["eval_return"] = math.nan
-        row.update(batch.episode_stats("rollout/"))
-        row.update(stats)
-        checkpointed = config.checkpoint_every > 0 and (run.env_steps >= run.next_checkpoint or final)
-        if checkpointed:
-            run.policy.save(
-                ckpt_dir / f"policy_{run.env_steps}.pt",
-                metadata={"env_steps": run.env_steps, "algo": config.algo},
-            )
-            while run.next_checkpoint <= run.env_steps:
-                run.next_checkpoint += config.checkpoint_every
-        t_end = time.perf_counter()
-        run.elapsed += t_end - t_start
-        row.update(
-            {
-                "time/sps": batch.size / max(t_end - t_start, 1e-9),
-                "time/rollout_s": t_rollout - t_start,
-                "time/update_s": t_update - t_rollout,
-                "time/elapsed_s": run.elapsed,
-            }
-        )
-        logger.log(row, step=run.env_steps)
-        if checkpointed or final:
-            # The resumable state goes with every policy checkpoint (and the end of training).
-            save_checkpoint(out_dir / "state.pt", _state_dict(config, run, rollout))
+    train_or_resume(ExpertTrainer(config, out_dir, progress=progress), resume)
+    return Path(out_dir) / "policy.pt"
