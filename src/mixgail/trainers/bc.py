@@ -8,7 +8,8 @@ the true reward every ``eval_every`` gradient steps (and before the first one) w
 - ``config.json``: the resolved :class:`BCConfig` plus the performance scale used;
 - ``progress.csv``: ``bc_steps, env_steps, bc/loss, bc/nll, bc/entropy, bc/mse, bc/std,
   eval_return, scaled_performance, eval/*, time/*`` (one row per evaluation; ``bc/*`` are
-  means over the gradient steps since the previous row, the first row's over the whole data);
+  means over the gradient steps since the previous row, the first row's over the whole data;
+  ``time/sps`` and ``time/elapsed`` as in every run, :mod:`mixgail.trainers.driver`);
 - ``tb/``: the same scalars for TensorBoard, at ``step = bc_steps``;
 - ``policy.pt``: the final policy, loadable with ``Policy.load``.
 """
@@ -18,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,10 +38,9 @@ from mixgail.algos.bc import (
 )
 from mixgail.data.demonstrations import Demonstrations, load_demonstrations
 from mixgail.errors import MixgailError
-from mixgail.evaluation import evaluate
-from mixgail.logging import RunLogger, write_config
 from mixgail.nets.policy import Policy
 from mixgail.seeding import seed_everything
+from mixgail.trainers.driver import ConfigLearner, Evaluation, RunDriver, RunPlan, StateParts
 
 BC_COLUMNS = ["bc_steps", "env_steps", "bc/loss", "bc/nll", "bc/entropy", "bc/mse", "bc/std",
               "eval_return", "scaled_performance"]  # fmt: skip
@@ -102,6 +102,110 @@ class BCConfig:
         return {"algo": "bc", **d}
 
 
+class BCTrainer(ConfigLearner):
+    """Behaviour cloning as a run-driver learner (:mod:`mixgail.trainers.driver`): one
+    iteration is the gradient steps up to the next evaluation (``eval_every``, or the end of
+    the budget), so every progress row has an evaluation; the row before the first step
+    carries the loss over the whole data. BC keeps no resumable checkpoint.
+
+    Args:
+        config: the run's configuration (validated; ``env`` resolved to its registered id).
+        out_dir: run directory (created); None writes nothing.
+        expert: the dataset, if already loaded; otherwise read from ``config.expert`` (and
+            checked against the env's spaces).
+        progress: a sink given every logged row (None: quiet).
+    """
+
+    def __init__(self, config: BCConfig, out_dir: str | os.PathLike | None, expert: Demonstrations | None = None,
+                 progress: Callable[[dict[str, Any]], None] | None = None) -> None:
+        from mixgail.envs.make import make_vec_env, resolve_env_id
+        from mixgail.evaluation import eval_protocol
+        from mixgail.trainers.scaling import score_reference_for_run
+
+        config.validate()
+        config.env = resolve_env_id(config.env)
+        self.config = config
+        torch.set_num_threads(config.torch_threads)
+        seed_everything(config.seed)
+        probe = make_vec_env(config.env, 1, **config.env_kwargs)
+        try:
+            if expert is None:
+                if not config.expert:
+                    raise MixgailError("behaviour cloning needs an expert dataset (--expert PATH)")
+                expert = load_demonstrations(config.expert, env=probe, label="expert")
+            if expert.label != "expert":
+                raise MixgailError(f"{config.expert or 'the dataset'} is labelled {expert.label!r}, not 'expert'")
+            self.policy = Policy.for_env(
+                config.env, probe.single_observation_space, probe.single_action_space,
+                hidden=config.policy_hidden, log_std_init=config.log_std_init,
+            )  # fmt: skip
+        finally:
+            probe.close()
+        self.protocol = eval_protocol(config.env, config.eval_episodes)
+        self.reference = score_reference_for_run(expert, self.protocol, config.env_kwargs, where=config.expert)
+        self.obs_norm, self.actions = prepare_bc_data(self.policy, expert)  # fits the normaliser on s_E
+        self.policy.normalizer.frozen = True  # BC learns from fixed statistics; evaluation freezes anyway
+        self.optimizer = make_bc_optimizer(self.policy, config.lr)
+        self._batches = minibatches(expert.num_pairs, config.batch_size, torch.Generator().manual_seed(config.seed))
+        self.rollouts = None
+        self.iteration = 0
+        self.bc_steps = 0
+        plan = RunPlan(kind="bc-run", checkpoint_file=None, eval_every=config.eval_every, eval_at_start=True,
+                       progress_key="bc_steps", columns=tuple(BC_COLUMNS))
+        evaluation = Evaluation(config.env, self.protocol, config.env_kwargs, self.reference)
+        self.driver = RunDriver(self, plan, evaluation, out_dir, progress=progress)
+
+    def train(self) -> dict[str, float]:
+        """Run the budget; returns the last progress row."""
+        self.driver.run()
+        return self.driver.last_row
+
+    def iterate(self) -> dict[str, float]:
+        """The gradient steps up to the next evaluation; their mean ``bc/*`` stats."""
+        cfg = self.config
+        count = min(cfg.eval_every - self.bc_steps % cfg.eval_every, cfg.steps - self.bc_steps)
+        window = []
+        for _ in range(count):
+            index = next(self._batches)
+            window.append(bc_step(self.policy, self.optimizer, self.obs_norm[index], self.actions[index],
+                                  cfg.ent_coef, cfg.min_log_std))  # fmt: skip
+        self.bc_steps += count
+        self.iteration += 1
+        return {k: float(np.mean([w[k] for w in window])) for k in window[0]}
+
+    # ------------------------------------------------------------------ the driver's view
+    @property
+    def steps_done(self) -> int:
+        return self.bc_steps
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.config.eval_every
+
+    def start(self) -> dict[str, float]:
+        """The loss over the whole data before the first step (the first row's ``bc/*``)."""
+        return evaluate_bc_loss(self.policy, self.obs_norm, self.actions, self.config.ent_coef)
+
+    def log_head(self) -> dict[str, float]:
+        return {"bc_steps": float(self.bc_steps), "env_steps": 0.0}
+
+    def run_config(self) -> dict[str, Any]:
+        return {**self.config.to_dict(), "eval_seeds": list(self.protocol.seeds),
+                "score_reference": self.reference.to_dict()}
+
+    def checkpoint_config(self) -> dict[str, Any]:
+        return self.config.to_dict()
+
+    def check_resumable(self, state: dict[str, Any], path: Path) -> None:
+        raise MixgailError("BC runs keep no checkpoint to resume from")
+
+    def policy_metadata(self) -> dict[str, Any]:
+        return {"env_steps": 0, "bc_steps": self.bc_steps, "algo": "bc"}
+
+    def state_parts(self) -> StateParts:
+        return StateParts()
+
+
 def train_bc(
     config: BCConfig, out_dir: str | os.PathLike | None, expert: Demonstrations | None = None
 ) -> tuple[Policy, dict[str, float]]:
@@ -116,82 +220,6 @@ def train_bc(
     Returns:
         The trained policy and the last progress row.
     """
-    from mixgail.envs.make import make_vec_env, resolve_env_id
-    from mixgail.evaluation import eval_protocol
-    from mixgail.trainers.scaling import score_reference_for_run
-
-    config.validate()
-    config.env = resolve_env_id(config.env)
-    torch.set_num_threads(config.torch_threads)
-    seed_everything(config.seed)
-    probe = make_vec_env(config.env, 1, **config.env_kwargs)
-    try:
-        if expert is None:
-            if not config.expert:
-                raise MixgailError("behaviour cloning needs an expert dataset (--expert PATH)")
-            expert = load_demonstrations(config.expert, env=probe, label="expert")
-        if expert.label != "expert":
-            raise MixgailError(f"{config.expert or 'the dataset'} is labelled {expert.label!r}, not 'expert'")
-        policy = Policy.for_env(
-            config.env, probe.single_observation_space, probe.single_action_space,
-            hidden=config.policy_hidden, log_std_init=config.log_std_init,
-        )  # fmt: skip
-    finally:
-        probe.close()
-    protocol = eval_protocol(config.env, config.eval_episodes)
-    reference = score_reference_for_run(expert, protocol, config.env_kwargs, where=config.expert)
-
-    logger = None
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        write_config(out / "config.json", {**config.to_dict(), "eval_seeds": list(protocol.seeds),
-                                           "score_reference": reference.to_dict()})
-        logger = RunLogger(out, columns=list(BC_COLUMNS))
-
-    obs_norm, actions = prepare_bc_data(policy, expert)  # fits the normaliser on s_E
-    policy.normalizer.frozen = True  # BC learns from fixed statistics; evaluation freezes anyway
-    optimizer = make_bc_optimizer(policy, config.lr)
-    batches = minibatches(expert.num_pairs, config.batch_size, torch.Generator().manual_seed(config.seed))
-
-    def evaluation() -> dict[str, float]:
-        result = evaluate(config.env, policy, protocol, env_kwargs=config.env_kwargs)
-        ret = float(result["return_mean"])
-        row = {"eval_return": ret, "scaled_performance": float(reference.scale(ret))}
-        for key, value in result.items():
-            if key != "return_mean" and isinstance(value, (int, float)) and not isinstance(value, bool):
-                row[f"eval/{key}"] = float(value)
-        return row
-
-    started = time.perf_counter()
-    last = _row(0, evaluate_bc_loss(policy, obs_norm, actions, config.ent_coef), evaluation(), started)
-    if logger is not None:
-        logger.log(last, step=0)
-    window: list[dict[str, float]] = []
-    for step in range(1, config.steps + 1):
-        index = next(batches)
-        window.append(bc_step(policy, optimizer, obs_norm[index], actions[index],
-                              config.ent_coef, config.min_log_std))  # fmt: skip
-        if step % config.eval_every == 0 or step == config.steps:
-            means = {k: float(np.mean([w[k] for w in window])) for k in window[0]}
-            window = []
-            last = _row(step, means, evaluation(), started)
-            if logger is not None:
-                logger.log(last, step=step)
-    if out_dir is not None:
-        policy.save(Path(out_dir) / "policy.pt", metadata={"env_steps": 0, "bc_steps": config.steps, "algo": "bc"})
-    if logger is not None:
-        logger.close()
-    return policy, last
-
-
-def _row(step: int, loss_stats: dict[str, float], evaluation: dict[str, float], started: float) -> dict[str, float]:
-    elapsed = time.perf_counter() - started
-    return {
-        "bc_steps": float(step),
-        "env_steps": 0.0,
-        **loss_stats,
-        **evaluation,
-        "time/elapsed": elapsed,
-        "time/bc_steps_per_s": step / elapsed if elapsed > 0 else math.nan,
-    }
+    trainer = BCTrainer(config, out_dir, expert)
+    last = trainer.train()
+    return trainer.policy, last
