@@ -1,7 +1,9 @@
 """Running many training runs: local processes (default, one per run) or a Ray cluster.
 
-Each run is a :class:`RunSpec` (a run directory and a resolved config, plain JSON values), so
-both backends ship the same thing and write the same directory layout. A run directory is
+Each run is a :class:`RunSpec` (a run directory, a resolved config as plain JSON values and
+the run's kind: ``adversarial``, the default, ``expert`` or ``bc``, :data:`RUN_KINDS`), so both
+backends ship the same thing and write the same directory layout; every kind runs through the
+run driver (:mod:`mixgail.trainers.driver`). A run directory is
 finished when it holds ``done.json``; a sweep run again skips finished runs and resumes
 unfinished ones from their last checkpoint. A run that raises is retried once (resuming
 from its checkpoint) and reported if it fails again. Ctrl-C stops the sweep: the first stops
@@ -34,11 +36,67 @@ STOP_GRACE_S = 10.0
 
 
 @dataclass(frozen=True)
+class RunKind:
+    """How the sweep runs one kind of run."""
+
+    checkpoint_file: str | None
+    """The resumable checkpoint in the run directory (None: the kind starts again)."""
+    train: Callable[[dict[str, Any], Path, bool], dict[str, float]]
+    """``(config fields, run_dir, resume) -> final stats`` (numbers, for done.json)."""
+
+
+def _train_adversarial(fields: dict[str, Any], run_dir: Path, resume: bool) -> dict[str, float]:
+    import torch
+
+    from mixgail.trainers.adversarial import train_adversarial
+    from mixgail.trainers.config import AdversarialConfig
+
+    config = AdversarialConfig.from_dict(fields)
+    torch.set_num_threads(config.torch_threads)  # before the datasets are read, as runs always had it
+    return train_adversarial(config, run_dir, resume=resume)
+
+
+def _train_expert(fields: dict[str, Any], run_dir: Path, resume: bool) -> dict[str, float]:
+    from mixgail.trainers.driver import train_or_resume
+    from mixgail.trainers.rl import ExpertConfig, ExpertTrainer
+
+    return train_or_resume(ExpertTrainer(ExpertConfig.from_dict(fields), run_dir), resume)
+
+
+def _train_bc(fields: dict[str, Any], run_dir: Path, resume: bool) -> dict[str, float]:
+    import dataclasses
+
+    from mixgail.trainers.bc import BCConfig, train_bc
+
+    names = {f.name for f in dataclasses.fields(BCConfig)}
+    unknown = set(fields) - names - {"algo"}  # BCConfig.to_dict() adds algo = bc
+    if unknown:
+        raise MixgailError(f"unknown BC config fields: {', '.join(sorted(unknown))}")
+    _, last = train_bc(BCConfig(**{k: v for k, v in fields.items() if k in names}), run_dir)
+    return {k: float(v) for k, v in last.items() if isinstance(v, (int, float)) and not k.startswith("time/")}
+
+
+RUN_KINDS: dict[str, RunKind] = {
+    "adversarial": RunKind("checkpoint.pt", _train_adversarial),
+    "expert": RunKind("state.pt", _train_expert),
+    "bc": RunKind(None, _train_bc),
+}
+"""``RunSpec.kind`` -> how it runs: ``adversarial`` (``config``: AdversarialConfig fields),
+``expert`` (ExpertConfig fields, ``mixgail expert``) and ``bc`` (BCConfig fields)."""
+
+
+@dataclass(frozen=True)
 class RunSpec:
-    """One training run: where it writes and what it runs (``config`` as AdversarialConfig fields)."""
+    """One training run: where it writes, what it runs (``config``: the fields of its kind's
+    config) and its kind (a key of :data:`RUN_KINDS`)."""
 
     run_dir: str
     config: dict[str, Any]
+    kind: str = "adversarial"
+
+    def __post_init__(self) -> None:
+        if self.kind not in RUN_KINDS:
+            raise MixgailError(f"unknown run kind {self.kind!r}; known: {', '.join(RUN_KINDS)}")
 
     @property
     def budget(self) -> int:
@@ -60,20 +118,17 @@ def is_done(run_dir: str | os.PathLike) -> bool:
 
 
 def run_one(spec: RunSpec) -> RunResult:
-    """Run (or resume, or skip) one spec in this process; never raises for a failed run."""
-    import torch
+    """Run (or resume, or skip) one spec in this process; never raises for a failed run.
 
-    from mixgail.trainers.adversarial import CHECKPOINT_FILE, train_adversarial
-    from mixgail.trainers.config import AdversarialConfig
-
+    A run whose directory holds its kind's checkpoint resumes from it; each trainer sets its
+    own ``torch_threads``."""
     run_dir = Path(spec.run_dir)
     if is_done(run_dir):
         return RunResult(spec.run_dir, "skipped")
     try:
-        config = AdversarialConfig.from_dict(dict(spec.config))
-        torch.set_num_threads(config.torch_threads)
-        resume = (run_dir / CHECKPOINT_FILE).exists()
-        final = train_adversarial(config, run_dir, resume=resume)
+        kind = RUN_KINDS[spec.kind]
+        resume = kind.checkpoint_file is not None and (run_dir / kind.checkpoint_file).exists()
+        final = kind.train(dict(spec.config), run_dir, resume)
         atomic_write_text(run_dir / DONE_FILE, json.dumps({"final": final}, indent=2) + "\n")
         return RunResult(spec.run_dir, "done", final={k: float(v) for k, v in final.items()})
     except KeyboardInterrupt:
