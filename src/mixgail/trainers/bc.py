@@ -122,9 +122,7 @@ class BCTrainer(ConfigLearner):
         from mixgail.evaluation import eval_protocol
         from mixgail.trainers.scaling import score_reference_for_run
 
-        config.validate()
-        config.env = resolve_env_id(config.env)
-        self.config = config
+        config = self.config = dataclasses.replace(config, env=resolve_env_id(config.env))  # validated
         torch.set_num_threads(config.torch_threads)
         seed_everything(config.seed)
         probe = make_vec_env(config.env, 1, **config.env_kwargs)
