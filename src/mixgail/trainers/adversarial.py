@@ -319,7 +319,7 @@ class AdversarialTrainer(ConfigLearner):
 
     @property
     def elapsed(self) -> float:
-        """Seconds of training and evaluation so far (``time/elapsed``)."""
+        """Seconds spent in :meth:`iterate` so far, over resumes (``time/elapsed``)."""
         return self.driver.elapsed
 
     @property

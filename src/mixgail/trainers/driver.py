@@ -12,7 +12,8 @@ around that step, the same way for every run kind:
   progress.csv, TensorBoard, the progress sinks). A row is the learner's leading cells
   (:meth:`Learner.log_head`), the evaluation, the iteration's stats and two time keys every
   kind logs: ``time/sps`` (progress per second of the ``iterate()`` call) and
-  ``time/elapsed`` (seconds of training and evaluation so far, summed over resumes);
+  ``time/elapsed`` (seconds spent in ``iterate()`` so far, summed over resumes: training,
+  without evaluations, logging and checkpoints);
 - **checkpoints**: every ``checkpoint_every`` iterations (or env steps) and at the end of the
   budget, the composition of the components' state dicts (:class:`StateParts`); resume loads
   it, drops the progress rows logged after it and continues. For envs without snapshots a
@@ -24,8 +25,8 @@ around that step, the same way for every run kind:
 Checkpoint layout: the composed dict plus ``kind`` and ``config``. Each component owns its
 entries: a *keyed* part is stored under its name, a *merged* part contributes the top-level
 entries it owns (the layout trainer checkpoints have always had, so files written before the
-driver load unchanged); two parts writing the same entry is an error. Every checkpoint has a
-top-level ``env_steps``, which the CLI reads.
+driver load unchanged); two parts writing the same entry is an error. The trainers'
+checkpoints keep a top-level ``env_steps``, which the CLI reads.
 """
 
 from __future__ import annotations
@@ -367,12 +368,10 @@ class RunDriver:
             )
         last: dict[str, float] = {}
         if fresh:
-            started = time.perf_counter()
             stats = learner.start()
             self._advance_checkpoints()
             if self.plan.eval_at_start:
                 last = self.evaluate()
-                self.elapsed += time.perf_counter() - started
                 self._log(stats, last)
             else:
                 self._advance_eval()
@@ -383,7 +382,9 @@ class RunDriver:
                                                                                        learner.iteration + 1))
             before, started = learner.steps_done, time.perf_counter()
             stats = learner.iterate()
-            stats["time/sps"] = (learner.steps_done - before) / max(time.perf_counter() - started, 1e-9)
+            took = time.perf_counter() - started
+            self.elapsed += took
+            stats["time/sps"] = (learner.steps_done - before) / max(took, 1e-9)
             final = learner.steps_done >= learner.budget
             evaluation: dict[str, float] = {}
             if learner.steps_done >= self.next_eval or final:
@@ -394,7 +395,6 @@ class RunDriver:
                 learner.on_checkpoint(self.out_dir)
             if checkpoint:
                 self._advance_checkpoints()
-            self.elapsed += time.perf_counter() - started
             self._log(stats, evaluation)
             if checkpoint:
                 self.save_checkpoint()
