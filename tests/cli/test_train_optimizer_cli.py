@@ -45,10 +45,10 @@ def test_gail_and_mixgail_train_with_ppo(algo, data, tmp_path, capsys) -> None:
 @pytest.mark.parametrize(
     "algo, extra, message",
     [
-        ("gail", ("--ppo-lr", "1e-3"), "ppo-lr is a ppo setting; it does not apply to optimizer trpo"),
+        ("gail", ("--ppo-lr", "1e-3"), "--ppo-lr is a ppo setting; it does not apply to --optimizer trpo"),
         ("mixgail", ("--ppo-epochs", "3"), "ppo-epochs is a ppo setting"),
-        ("gail", ("--optimizer", "ppo", "--max-kl", "0.02"), "max-kl is a trpo setting; it does not apply to optimizer ppo"),
-        ("gail", ("--optimizer", "sgd"), "unknown optimizer 'sgd'; known: trpo, ppo"),
+        ("gail", ("--optimizer", "ppo", "--max-kl", "0.02"), "--max-kl is a trpo setting; it does not apply to --optimizer ppo"),
+        ("gail", ("--optimizer", "sgd"), "unknown --optimizer 'sgd'; known: trpo, ppo"),
         ("gail", ("--optimizer", "ppo", "--ppo-clip", "0"), "ppo-clip must be > 0"),
         ("gail", ("--optimizer", "ppo", "--ppo-epochs", "0"), "ppo-epochs must be >= 1"),
         ("bc", ("--optimizer", "ppo"), "--optimizer do(es) not apply to --algo bc"),

@@ -56,9 +56,9 @@ def test_a_run_with_two_local_workers_records_them(tmp_path, capsys, data) -> No
     [
         (("--rollout-workers", "0"), "--rollout-workers must be >= 1, got 0"),
         (("--rollout-workers", "-2"), "--rollout-workers must be >= 1, got -2"),
-        (("--rollout-workers", "5"), "rollout-workers 5 exceeds num-envs 4: each worker steps at least one sub-env"),
+        (("--rollout-workers", "5"), "--rollout-workers 5 exceeds --num-envs 4: each worker steps at least one sub-env"),
         (("--backend", "ray"), "--backend places rollout workers; give --rollout-workers N with it"),
-        (("--rollout-workers", "2", "--backend", "mpi"), "unknown rollout backend 'mpi'; known: local, ray"),
+        (("--rollout-workers", "2", "--backend", "mpi"), "unknown --backend 'mpi'; known: local, ray"),
         (("--rollout-workers", "2", "--address", "127.0.0.1:6379"), "--address is the Ray cluster of --backend ray"),
     ],
 )

@@ -75,9 +75,9 @@ def test_same_seed_same_progress(tmp_path: Path) -> None:
 
 
 def test_config_and_dataset_checks(tmp_path: Path) -> None:
-    with pytest.raises(MixgailError, match="steps must be >= 1"):
+    with pytest.raises(MixgailError, match="--steps must be > 0"):
         BCConfig(steps=0)
-    with pytest.raises(MixgailError, match="lr must be > 0"):
+    with pytest.raises(MixgailError, match="--lr must be > 0"):
         BCConfig(lr=-1.0)
     with pytest.raises(MixgailError, match="needs an expert dataset"):
         train_bc(BCConfig(env="Pendulum-v1", steps=1), None)

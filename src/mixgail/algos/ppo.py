@@ -17,7 +17,7 @@ from mixgail.nets.actor import GaussianActor
 from mixgail.nets.critic import MultiHeadCritic
 
 
-@dataclass
+@dataclass(frozen=True)
 class PPOConfig:
     """PPO hyperparameters."""
 

@@ -25,7 +25,7 @@ from torch.nn.utils import parameters_to_vector
 from mixgail.nets.actor import GaussianActor
 
 
-@dataclass
+@dataclass(frozen=True)
 class TRPOConfig:
     """TRPO hyperparameters."""
 

@@ -35,6 +35,7 @@ from mixgail.algos.bc import (
     minibatches,
     prepare_bc_data,
 )
+from mixgail.config_fields import OPTION, option_name
 from mixgail.data.demonstrations import Demonstrations, load_demonstrations
 from mixgail.errors import MixgailError
 from mixgail.evaluation import evaluate
@@ -47,18 +48,20 @@ BC_COLUMNS = ["bc_steps", "env_steps", "bc/loss", "bc/nll", "bc/entropy", "bc/ms
 """The first columns of a BC run's progress.csv, in order."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class BCConfig:
-    """Hyperparameters of a behaviour-cloning run (each docstring is the option's help)."""
+    """Hyperparameters of a behaviour-cloning run (each docstring is the ``mixgail train --algo bc``
+    option's help; a field shared with :class:`~mixgail.trainers.config.AdversarialConfig` keeps
+    its name, option and meaning)."""
 
     env: str = "mixgail/RCCar-v0"
-    """Gymnasium env id (the dataset must fit its spaces)."""
+    """Gymnasium env id, e.g. RCCar-v0 (the datasets must fit its spaces)."""
     expert: str = ""
     """Path of the expert dataset."""
     steps: int = 10_000
     """Gradient steps (minibatches); BC takes no env steps to learn."""
     seed: int = 0
-    """Seed of the network initialisation, minibatch order and evaluation envs."""
+    """Seed of everything (envs, networks, sampling; sub-env i gets seed + i)."""
     batch_size: int = 256
     """Pairs per gradient step."""
     lr: float = 3e-4
@@ -74,32 +77,46 @@ class BCConfig:
     eval_every: int = 1_000
     """Evaluate on the true reward every this many gradient steps."""
     eval_episodes: int = 10
-    """Episodes per evaluation (deterministic policy) from the env's fixed evaluation reset
-    seeds (docs/evaluation.md)."""
-    torch_threads: int = 1
-    """torch.set_num_threads for this run."""
+    """Episodes per evaluation (deterministic policy), played from the env's fixed evaluation
+    reset seeds (the same for every seed and method; docs/evaluation.md)."""
+    torch_threads: int = field(default=1, metadata={OPTION: "--threads"})
+    """torch.set_num_threads for this run (1 per worker in sweeps)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the env constructor."""
 
     def __post_init__(self) -> None:
-        self.policy_hidden = tuple(int(h) for h in self.policy_hidden)
+        # The only write: normalising the widths as given, before anyone sees the config.
+        object.__setattr__(self, "policy_hidden", tuple(int(h) for h in self.policy_hidden))
         self.validate()
 
     def validate(self) -> None:
-        """Raise :class:`MixgailError` (one line) for an invalid value."""
-        for name in ("steps", "batch_size", "eval_every", "eval_episodes", "torch_threads"):
+        """Raise :class:`MixgailError` (one line, naming the option) for an invalid value."""
+        if self.steps <= 0:
+            raise MixgailError(f"{_option('steps')} must be > 0, got {self.steps}")
+        for name in ("batch_size", "eval_every", "eval_episodes", "torch_threads"):
             if int(getattr(self, name)) < 1:
-                raise MixgailError(f"{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+                raise MixgailError(f"{_option(name)} must be >= 1, got {getattr(self, name)}")
+        if any(h < 1 for h in self.policy_hidden):
+            raise MixgailError(f"{_option('policy_hidden')} must be layer widths >= 1, got {self.policy_hidden}")
         if not (math.isfinite(self.lr) and self.lr > 0):
-            raise MixgailError(f"lr must be > 0, got {self.lr}")
+            raise MixgailError(f"{_option('lr')} must be > 0, got {self.lr}")
         if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
-            raise MixgailError(f"ent-coef must be >= 0, got {self.ent_coef}")
+            raise MixgailError(f"{_option('ent_coef')} must be >= 0, got {self.ent_coef}")
+        if not math.isfinite(self.min_log_std) or not math.isfinite(self.log_std_init):
+            raise MixgailError(f"{_option('min_log_std')} and {_option('log_std_init')} must be finite")
+        if not isinstance(self.env_kwargs, dict):
+            raise MixgailError(f"{_option('env_kwargs')} must be a mapping of keyword arguments, got {self.env_kwargs!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain values for config.json."""
         d = dataclasses.asdict(self)
         d["policy_hidden"] = list(self.policy_hidden)
         return {"algo": "bc", **d}
+
+
+def _option(name: str) -> str:
+    """The ``mixgail train`` option of BCConfig field ``name`` (what the error messages name)."""
+    return option_name(BCConfig, name)
 
 
 def train_bc(
@@ -120,8 +137,7 @@ def train_bc(
     from mixgail.evaluation import eval_protocol
     from mixgail.trainers.scaling import score_reference_for_run
 
-    config.validate()
-    config.env = resolve_env_id(config.env)
+    config = dataclasses.replace(config, env=resolve_env_id(config.env))  # validates
     torch.set_num_threads(config.torch_threads)
     seed_everything(config.seed)
     probe = make_vec_env(config.env, 1, **config.env_kwargs)

@@ -1,6 +1,12 @@
 """The configuration of an adversarial imitation run (GAIL, MixGAIL, gradient-affecting MixGAIL).
 
-Every hyperparameter is a field with a one-line docstring; the resolved config is written to
+Every hyperparameter is a field with a docstring, declared once: the docstring is the
+``--help`` of its ``mixgail train`` option (generated from the fields, :mod:`mixgail.cli.options`),
+:meth:`AdversarialConfig.validate` is the one place its value is checked, and the messages
+name the option (:func:`mixgail.config_fields.option_name`). The config is frozen
+(``dataclasses.replace`` makes a changed copy); values derived from fields are properties,
+among them the policy optimisers' settings as :class:`~mixgail.algos.trpo.TRPOConfig` /
+:class:`~mixgail.algos.ppo.PPOConfig` views. The resolved config is written flat to
 ``config.json`` next to the results, so that reports read files, not code.
 """
 
@@ -9,10 +15,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from mixgail.algos.eta import validate_eta
+from mixgail.algos.ppo import PPOConfig
+from mixgail.algos.trpo import TRPOConfig
+from mixgail.config_fields import OPTION, check_number, option_name
 from mixgail.errors import MixgailError
 from mixgail.rewards.constraint import FORMS as COR_FORMS
 from mixgail.rewards.constraint import METHODS as COR_METHODS
@@ -71,7 +80,7 @@ LEGACY_DEFAULTS: dict[str, Any] = {
 ran with, so that resuming or rerunning them under today's default is seen as a change."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class AdversarialConfig:
     """Hyperparameters of :class:`mixgail.trainers.adversarial.AdversarialTrainer`."""
 
@@ -80,11 +89,11 @@ class AdversarialConfig:
     label: str = ""
     """The method's name in reports (e.g. "MG (decay)"); default: the algo."""
     env: str = "mixgail/RCCar-v0"
-    """Gymnasium env id."""
+    """Gymnasium env id, e.g. RCCar-v0 (the datasets must fit its spaces)."""
     steps: int = 500_000
     """Budget in env steps (summed over the vector env's sub-envs)."""
     seed: int = 0
-    """Seed of everything (envs, networks, sampling)."""
+    """Seed of everything (envs, networks, sampling; sub-env i gets seed + i)."""
     eta0: float = 1.0
     """Initial weight eta of the CoR term (mixgail) or of the negative term (mixgail-gradient)."""
     eta_schedule: str | None = None
@@ -174,65 +183,63 @@ class AdversarialConfig:
     reset seeds (the same for every seed and method; docs/evaluation.md)."""
     checkpoint_every: int = 10
     """Write a resumable checkpoint every this many iterations."""
-    torch_threads: int = 1
+    torch_threads: int = field(default=1, metadata={OPTION: "--threads"})
     """torch.set_num_threads for this run (1 per worker in sweeps)."""
     rollout_workers: int = 0
     """Processes that step the envs, num_envs split over them (0: the learner steps them itself;
     docs/scaling.md). The result depends on the seed and this number, not on the backend."""
-    rollout_backend: str = "local"
+    rollout_backend: str = field(default="local", metadata={OPTION: "--backend"})
     """Where rollout workers run: local (processes on this machine) | ray (actors on a Ray cluster)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the env constructor."""
     expert: str = ""
-    """Path of the expert dataset (recorded for reports)."""
+    """Path of the expert dataset."""
     negative: str = ""
     """Path of the negative dataset (mixgail, mixgail-gradient)."""
 
     def __post_init__(self) -> None:
-        self.policy_hidden = tuple(int(h) for h in self.policy_hidden)
-        self.critic_hidden = tuple(int(h) for h in self.critic_hidden)
-        self.disc_hidden = tuple(int(h) for h in self.disc_hidden)
+        # The only writes: normalising the values as given, before anyone sees the config.
+        for name in ("policy_hidden", "critic_hidden", "disc_hidden"):
+            object.__setattr__(self, name, _widths(name, getattr(self, name)))
         if self.eta_schedule is None and self.algo in METHODS:
-            self.eta_schedule = METHODS[self.algo].default_eta_schedule
+            object.__setattr__(self, "eta_schedule", METHODS[self.algo].default_eta_schedule)
         self.validate()
 
     def validate(self) -> None:
-        """Raise :class:`MixgailError` (one line) for any invalid value."""
+        """Raise :class:`MixgailError` (one line, naming the option) for any invalid value.
+
+        The one place a value is checked: ``mixgail train``, ``mixgail experiment --set`` and
+        the Python API all get here (the CLI adds only the checks of option combinations)."""
         spec = method_spec(self.algo)
         check_terms(spec.terms)
         if self.steps <= 0:
-            raise MixgailError(f"steps must be > 0, got {self.steps}")
-        if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha > 0):
-            raise MixgailError(f"alpha must be > 0, got {self.alpha}")
-        if not (isinstance(self.eta0, (int, float)) and math.isfinite(self.eta0) and self.eta0 >= 0):
-            raise MixgailError(f"eta must be >= 0, got {self.eta0}")
-        validate_eta(self.eta0, str(self.eta_schedule), self.eta_decay)
+            raise MixgailError(f"{_option('steps')} must be > 0, got {self.steps}")
+        _check_number("alpha", self.alpha, float, 0.0, False)
+        _check_number("eta0", self.eta0, float, 0.0, True)
+        _check_number("eta_decay", self.eta_decay, float, 0.0, False, high=1.0)
+        validate_eta(self.eta0, str(self.eta_schedule), self.eta_decay)  # the schedule's name
         if self.eta_schedule == "conditional" and not spec.conditional_eta and "eta_schedule" not in spec.unused_fields:
             # Eqs. 12-13 compare V_D with the critic of the eta-weighted term; this method has none.
-            raise MixgailError(f"eta schedule conditional needs a CoR critic (eqs. 12-13), which {self.algo} "
-                               "does not have; use exponential or constant")
-        if self.cor_form not in COR_FORMS:
-            raise MixgailError(f"unknown CoR form {self.cor_form!r}; known: {', '.join(COR_FORMS)}")
-        if self.cor_method not in COR_METHODS:
-            raise MixgailError(f"unknown CoR method {self.cor_method!r}; known: {', '.join(COR_METHODS)}")
-        if not (isinstance(self.cor_offset, (int, float)) and math.isfinite(self.cor_offset)):
-            raise MixgailError(f"cor-offset must be a finite number, got {self.cor_offset!r}")
-        if self.reward_form not in REWARD_FORMS:
-            raise MixgailError(f"unknown reward form {self.reward_form!r}; known: {', '.join(REWARD_FORMS)}")
-        positive = {
-            "num_envs": self.num_envs, "rollout_steps": self.rollout_steps, "eval_every": self.eval_every,
-            "eval_episodes": self.eval_episodes, "checkpoint_every": self.checkpoint_every,
-            "critic_minibatch": self.critic_minibatch, "disc_minibatch": self.disc_minibatch,
-            "torch_threads": self.torch_threads,
-        }
-        for name, value in positive.items():
-            if int(value) < 1:
-                raise MixgailError(f"{name.replace('_', '-')} must be >= 1, got {value}")
+            raise MixgailError(f"{_option('eta_schedule')} conditional needs a CoR critic (eqs. 12-13), which "
+                               f"{self.algo} does not have; use exponential or constant")
+        for name, known in (("cor_form", COR_FORMS), ("cor_method", COR_METHODS), ("reward_form", REWARD_FORMS)):
+            _check_choice(name, getattr(self, name), known)
+        _check_number("cor_offset", self.cor_offset, float, -math.inf, True)
+        positive = ("num_envs", "rollout_steps", "eval_every", "eval_episodes", "checkpoint_every",
+                    "critic_minibatch", "disc_minibatch", "torch_threads")  # fmt: skip
+        for name in positive:
+            if int(getattr(self, name)) < 1:
+                raise MixgailError(f"{_option(name)} must be >= 1, got {getattr(self, name)}")
         for name in ("bc_epochs", "critic_epochs", "disc_epochs"):
             if getattr(self, name) < 0:
-                raise MixgailError(f"{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
-        if not (0 < self.gamma <= 1 and 0 <= self.lam <= 1):
-            raise MixgailError("gamma must be in (0, 1] and lam in [0, 1]")
+                raise MixgailError(f"{_option(name)} must be >= 0, got {getattr(self, name)}")
+        for name in ("critic_lr", "disc_lr"):
+            _check_number(name, getattr(self, name), float, 0.0, False)
+        _check_number("gamma", self.gamma, float, 0.0, False, high=1.0)
+        _check_number("lam", self.lam, float, 0.0, True, high=1.0)
+        _check_number("log_std_init", self.log_std_init, float, -math.inf, True)
+        if not isinstance(self.env_kwargs, dict):
+            raise MixgailError(f"{_option('env_kwargs')} must be a mapping of keyword arguments, got {self.env_kwargs!r}")
         self._validate_rollout_workers()
         self._validate_optimizer()
 
@@ -240,40 +247,55 @@ class AdversarialConfig:
         """0 (none) or 1..num_envs workers (each steps at least one sub-env), and a known backend."""
         from mixgail.data.worker_pool import BACKENDS
 
-        workers = self.rollout_workers
+        workers, option = self.rollout_workers, _option("rollout_workers")
         if not isinstance(workers, int) or isinstance(workers, bool) or workers < 0:
-            raise MixgailError(f"rollout-workers must be an integer >= 1 (or 0: none), got {workers!r}")
+            raise MixgailError(f"{option} must be an integer >= 1 (or 0: none), got {workers!r}")
         if workers > self.num_envs:
             raise MixgailError(
-                f"rollout-workers {workers} exceeds num-envs {self.num_envs}: each worker steps at least one "
-                f"sub-env (the {self.num_envs} split over the workers); use at most {self.num_envs} workers "
+                f"{option} {workers} exceeds {_option('num_envs')} {self.num_envs}: each worker steps at least "
+                f"one sub-env (the {self.num_envs} split over the workers); use at most {self.num_envs} workers "
                 "or more envs"
             )
-        if self.rollout_backend not in BACKENDS:
-            raise MixgailError(f"unknown rollout backend {self.rollout_backend!r}; known: {', '.join(BACKENDS)}")
+        _check_choice("rollout_backend", self.rollout_backend, BACKENDS)
 
     def _validate_optimizer(self) -> None:
         """The optimiser's name, every optimiser's settings (types and ranges), and the other
         optimisers' settings left at their defaults."""
-        if not isinstance(self.optimizer, str) or self.optimizer not in OPTIMIZERS:
-            raise MixgailError(f"unknown optimizer {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+        _check_choice("optimizer", self.optimizer, OPTIMIZERS)
         for name, kind, low, inclusive in (
-            ("max_kl", float, 0.0, False), ("damping", float, 0.0, True), ("fisher_fraction", float, 0.0, False),
+            ("max_kl", float, 0.0, False), ("damping", float, 0.0, True), ("entropy_coef", float, 0.0, True),
             ("ppo_lr", float, 0.0, False), ("ppo_epochs", int, 1, True), ("ppo_minibatch", int, 1, True),
             ("ppo_clip", float, 0.0, False), ("ppo_target_kl", float, 0.0, True),
             ("ppo_max_grad_norm", float, 0.0, False),
         ):  # fmt: skip
             _check_number(name, getattr(self, name), kind, low, inclusive)
-        if self.fisher_fraction > 1:
-            raise MixgailError(f"fisher-fraction must be in (0, 1], got {self.fisher_fraction}")
+        _check_number("fisher_fraction", self.fisher_fraction, float, 0.0, False, high=1.0)
         defaults = {f.name: f.default for f in dataclasses.fields(self)}
         for name in UNUSED_OPTIMIZER_FIELDS[self.optimizer]:
             if getattr(self, name) != defaults[name]:
                 owner = next(o for o, entry in OPTIMIZERS.items() if name in entry.fields)
+                choose = _option("optimizer")
                 raise MixgailError(
-                    f"{name.replace('_', '-')} is a {owner} setting; it does not apply to optimizer "
-                    f"{self.optimizer} (choose optimizer {owner}, or leave it at its default {defaults[name]!r})"
+                    f"{_option(name)} is a {owner} setting; it does not apply to {choose} {self.optimizer} "
+                    f"(choose {choose} {owner}, or leave it at its default {defaults[name]!r})"
                 )
+
+    # ---------------------------------------------------------------- derived values
+    @property
+    def trpo(self) -> TRPOConfig:
+        """The TRPO step's settings (``optimizer = trpo``), a view of the flat fields."""
+        return TRPOConfig(max_kl=self.max_kl, damping=self.damping, entropy_coef=self.entropy_coef,
+                          fisher_fraction=self.fisher_fraction)  # fmt: skip
+
+    @property
+    def ppo(self) -> PPOConfig:
+        """The PPO step's settings (``optimizer = ppo``; its learning rate is ``ppo_lr``), a
+        view of the flat fields; ``ppo_target_kl`` 0 is None (never stop early)."""
+        return PPOConfig(
+            clip_range=self.ppo_clip, epochs=self.ppo_epochs, minibatch_size=self.ppo_minibatch,
+            target_kl=self.ppo_target_kl if self.ppo_target_kl > 0 else None,
+            entropy_coef=self.entropy_coef, max_grad_norm=self.ppo_max_grad_norm,
+        )  # fmt: skip
 
     @property
     def uses_negative(self) -> bool:
@@ -318,12 +340,28 @@ class AdversarialConfig:
         return cls(**d)
 
 
-def _check_number(name: str, value: object, kind: type, low: float, inclusive: bool) -> None:
-    """``value`` is a finite ``kind`` (an int passes as a float, a bool as neither) above
-    ``low`` (or equal to it when ``inclusive``); else a one-line :class:`MixgailError`."""
-    ok_type = isinstance(value, (int, float) if kind is float else int) and not isinstance(value, bool)
-    option = name.replace("_", "-")
-    if not ok_type or not math.isfinite(value):  # type: ignore[arg-type]
-        raise MixgailError(f"{option} must be a finite {'number' if kind is float else 'integer'}, got {value!r}")
-    if value < low or (value == low and not inclusive):  # type: ignore[operator]
-        raise MixgailError(f"{option} must be {'>=' if inclusive else '>'} {low:g}, got {value!r}")
+def _option(name: str) -> str:
+    """The ``mixgail train`` option of field ``name`` (what the error messages name)."""
+    return option_name(AdversarialConfig, name)
+
+
+def _widths(name: str, value: object) -> tuple[int, ...]:
+    """Hidden-layer widths as a tuple of ints >= 1 (a list from JSON is fine)."""
+    try:
+        widths = tuple(int(h) for h in value)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        widths = None
+    if widths is None or any(w < 1 for w in widths):
+        raise MixgailError(f"{_option(name)} must be layer widths (integers >= 1, e.g. 64,64), got {value!r}")
+    return widths
+
+
+def _check_choice(name: str, value: object, known: Iterable[str]) -> None:
+    """``value`` is one of ``known``; else a one-line :class:`MixgailError` listing them."""
+    known = tuple(known)
+    if not isinstance(value, str) or value not in known:
+        raise MixgailError(f"unknown {_option(name)} {value!r}; known: {', '.join(known)}")
+
+
+def _check_number(name: str, value: object, kind: type, low: float, inclusive: bool, high: float | None = None) -> None:
+    check_number(_option(name), value, kind, low, inclusive, high)

@@ -17,6 +17,7 @@ progress bar (or periodic lines off a terminal) on stderr; by default the API is
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Callable
 from typing import Any
@@ -44,13 +45,17 @@ class _Method:
         source = check_env_source(env)
         fields = config.to_dict() if config is not None else {}
         fields.update(overrides, algo=self.algo, env=env_source_id(source))
-        self.config = AdversarialConfig(**fields)
+        config = AdversarialConfig(**fields)
         if progress is True:  # the CLI's console progress; quiet by default
             from mixgail.progress import ConsoleProgress
 
-            progress = ConsoleProgress(self.config.steps, label=self.algo)
-        self.trainer = AdversarialTrainer(self.config, expert, negative, out_dir, env=source,
-                                          progress=progress or None)
+            progress = ConsoleProgress(config.steps, label=self.algo)
+        self.trainer = AdversarialTrainer(config, expert, negative, out_dir, env=source, progress=progress or None)
+
+    @property
+    def config(self) -> AdversarialConfig:
+        """The run's configuration (frozen; the trainer's, with the data's env_kwargs)."""
+        return self.trainer.config
 
     @property
     def policy(self) -> Policy:
@@ -60,8 +65,7 @@ class _Method:
     def train(self, steps: int | None = None) -> dict[str, float]:
         """Train until ``steps`` env steps in total (default: the config's budget)."""
         if steps is not None:
-            self.trainer.config.steps = int(steps)
-            self.trainer.config.validate()
+            self.trainer.config = dataclasses.replace(self.trainer.config, steps=int(steps))  # validates
             if hasattr(self.trainer.progress, "total"):
                 self.trainer.progress.total = int(steps)
         return self.trainer.train()

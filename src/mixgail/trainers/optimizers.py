@@ -12,8 +12,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from mixgail.algos.policy_optimizer import PolicyOptimizer, PPOOptimizer, TRPOOptimizer
-from mixgail.algos.ppo import PPOConfig
-from mixgail.algos.trpo import TRPOConfig
 from mixgail.nets.actor import GaussianActor
 
 if TYPE_CHECKING:
@@ -29,20 +27,12 @@ class OptimizerEntry:
 
 
 def _make_trpo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
-    return TRPOOptimizer(actor, TRPOConfig(
-        max_kl=config.max_kl, damping=config.damping, entropy_coef=config.entropy_coef,
-        fisher_fraction=config.fisher_fraction,
-    ))  # fmt: skip
+    return TRPOOptimizer(actor, config.trpo)
 
 
 def _make_ppo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
-    ppo = PPOConfig(
-        clip_range=config.ppo_clip, epochs=config.ppo_epochs, minibatch_size=config.ppo_minibatch,
-        target_kl=config.ppo_target_kl if config.ppo_target_kl > 0 else None,
-        entropy_coef=config.entropy_coef, max_grad_norm=config.ppo_max_grad_norm,
-    )  # fmt: skip
     # seed + 3: the discriminator and critic generators use seed + 1 and seed + 2.
-    return PPOOptimizer(actor, ppo, lr=config.ppo_lr, seed=config.seed + 3)
+    return PPOOptimizer(actor, config.ppo, lr=config.ppo_lr, seed=config.seed + 3)
 
 
 OPTIMIZERS: dict[str, OptimizerEntry] = {

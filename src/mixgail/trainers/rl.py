@@ -28,6 +28,7 @@ from mixgail.algos.critic_fit import fit_critic
 from mixgail.algos.ppo import PPOBatch, PPOConfig, ppo_update
 from mixgail.algos.trpo import TRPOConfig, trpo_step
 from mixgail.checkpoint import load_checkpoint, save_checkpoint
+from mixgail.config_fields import OPTION, check_number, nested_option_name, option_name
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.rollout import RolloutState, collect_rollout
 from mixgail.envs.make import canonical_env_id, make_vec_env, resolve_env_id
@@ -46,9 +47,10 @@ STATE_KIND = "expert_state"
 ALGOS = ("ppo", "trpo")
 
 
-@dataclass
+@dataclass(frozen=True)
 class ExpertConfig:
-    """Hyperparameters of ``mixgail expert`` (PPO / TRPO on the true reward)."""
+    """Hyperparameters of ``mixgail expert`` (PPO / TRPO on the true reward); each docstring is its
+    option's help, ``ppo`` / ``trpo``'s fields are the options ``--ppo-*`` / ``--trpo-*``."""
 
     env: str = "Pendulum-v1"
     """Gymnasium env id (RCCar-v0, Racing-v0 or any env with a Box action space)."""
@@ -100,28 +102,57 @@ class ExpertConfig:
     with ``mixgail train`` and the score references (docs/evaluation.md)."""
     checkpoint_every: int = 50_000
     """Save checkpoints/policy_<env_steps>.pt every this many env steps; 0: only the final policy."""
-    torch_threads: int = 1
+    torch_threads: int = field(default=1, metadata={OPTION: "--threads"})
     """torch.set_num_threads for this run (1 per worker process is the sweep default)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for the env constructor."""
 
+    def __post_init__(self) -> None:
+        # The only write: normalising the widths as given (a list from JSON), before anyone sees it.
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+
     def validate(self) -> None:
-        """Raise MixgailError for invalid values (before anything is written)."""
+        """Raise MixgailError (one line, naming the option) for invalid values (before anything
+        is written)."""
         if self.algo not in ALGOS:
-            raise MixgailError(f"unknown algo {self.algo!r}; choose ppo or trpo")
+            raise MixgailError(f"unknown {_option('algo')} {self.algo!r}; choose ppo or trpo")
         if self.steps <= 0:
-            raise MixgailError(f"steps must be > 0, got {self.steps}")
+            raise MixgailError(f"{_option('steps')} must be > 0, got {self.steps}")
         for name in ("num_envs", "rollout_steps", "eval_episodes", "torch_threads",
                      "critic_minibatch"):
             if getattr(self, name) < 1:
-                raise MixgailError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise MixgailError(f"{_option(name)} must be >= 1, got {getattr(self, name)}")
         for name in ("eval_every", "checkpoint_every", "critic_epochs"):
             if getattr(self, name) < 0:
-                raise MixgailError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not (0.0 < self.gamma <= 1.0 and 0.0 <= self.lam <= 1.0):
-            raise MixgailError("need 0 < gamma <= 1 and 0 <= lam <= 1")
+                raise MixgailError(f"{_option(name)} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise MixgailError(f"{_option('gamma')} must be in (0, 1], got {self.gamma}")
+        if not 0.0 <= self.lam <= 1.0:
+            raise MixgailError(f"{_option('lam')} must be in [0, 1], got {self.lam}")
+        if any(h < 1 for h in self.hidden):
+            raise MixgailError(f"{_option('hidden')} must be layer widths >= 1, got {self.hidden}")
+        for name in ("lr", "critic_lr", "reward_scale"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise MixgailError(f"{_option(name)} must be > 0, got {getattr(self, name)}")
+        self._validate_steps()
         activation_by_name(self.activation)
         resolve_env_id(self.env)
+
+    def _validate_steps(self) -> None:
+        """The PPO and TRPO settings (``--ppo-*``, ``--trpo-*``): types and ranges."""
+        for parent, name, kind, low, inclusive, high in (
+            ("ppo", "clip_range", float, 0.0, False, None), ("ppo", "epochs", int, 1, True, None),
+            ("ppo", "minibatch_size", int, 1, True, None), ("ppo", "target_kl", float, 0.0, False, None),
+            ("ppo", "value_coef", float, 0.0, True, None), ("ppo", "value_clip", float, 0.0, False, None),
+            ("ppo", "entropy_coef", float, 0.0, True, None), ("ppo", "max_grad_norm", float, 0.0, False, None),
+            ("trpo", "max_kl", float, 0.0, False, None), ("trpo", "damping", float, 0.0, True, None),
+            ("trpo", "cg_iters", int, 1, True, None), ("trpo", "backtrack_iters", int, 1, True, None),
+            ("trpo", "backtrack_coef", float, 0.0, False, 1.0), ("trpo", "entropy_coef", float, 0.0, True, None),
+            ("trpo", "fisher_fraction", float, 0.0, False, 1.0),
+        ):  # fmt: skip
+            value = getattr(getattr(self, parent), name)
+            if value is not None or name not in ("target_kl", "value_clip"):  # None: never / no clipping
+                check_number(nested_option_name(parent, name), value, kind, low, inclusive, high)
 
     @property
     def batch_size(self) -> int:
@@ -154,6 +185,11 @@ class ExpertConfig:
         kwargs["trpo"] = TRPOConfig(**kwargs.get("trpo", {}))
         kwargs["hidden"] = tuple(kwargs.get("hidden", (64, 64)))
         return cls(**kwargs)
+
+
+def _option(name: str) -> str:
+    """The ``mixgail expert`` option of ExpertConfig field ``name`` (what the error messages name)."""
+    return option_name(ExpertConfig, name)
 
 
 EXPERT_PRESETS = ProfileTable("expert_preset", strip_namespace="mixgail/")

@@ -1,0 +1,108 @@
+"""The configs are declared once (issue 16 item 5): frozen, every field with a docstring,
+derived values as properties, one validate() whose messages name the option, and the flat
+stored layout that saved runs have."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from mixgail.algos.ppo import PPOConfig
+from mixgail.algos.trpo import TRPOConfig
+from mixgail.config_fields import field_docs, option_name
+from mixgail.errors import MixgailError
+from mixgail.trainers.bc import BCConfig
+from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.rl import ExpertConfig
+
+CONFIGS = (AdversarialConfig, BCConfig, ExpertConfig, PPOConfig, TRPOConfig)
+
+
+@pytest.mark.parametrize("cls", CONFIGS)
+def test_every_field_has_a_docstring(cls: type) -> None:
+    docs = field_docs(cls)
+    assert [f.name for f in dataclasses.fields(cls) if not docs.get(f.name)] == []
+
+
+@pytest.mark.parametrize("cls", CONFIGS)
+def test_configs_are_frozen(cls: type) -> None:
+    config = cls()
+    name = dataclasses.fields(cls)[0].name
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(config, name, getattr(config, name))
+
+
+def test_replace_makes_a_checked_copy() -> None:
+    config = AdversarialConfig(algo="gail")
+    longer = dataclasses.replace(config, steps=1000)
+    assert (config.steps, longer.steps) == (500_000, 1000)
+    with pytest.raises(MixgailError, match="^--steps must be > 0, got 0$"):
+        dataclasses.replace(config, steps=0)
+
+
+def test_normalised_values_as_given() -> None:
+    config = AdversarialConfig(algo="mixgail-gradient", policy_hidden=[32, 32])
+    assert config.policy_hidden == (32, 32) and config.eta_schedule == "exponential"
+    assert BCConfig(policy_hidden=[8]).policy_hidden == (8,)
+    assert ExpertConfig(hidden=[16, 16]).hidden == (16, 16)
+
+
+def test_optimizer_settings_are_views_of_the_flat_fields() -> None:
+    config = AdversarialConfig(max_kl=0.02, damping=0.2, fisher_fraction=0.5, entropy_coef=0.01)
+    assert config.trpo == dataclasses.replace(TRPOConfig(), max_kl=0.02, damping=0.2, fisher_fraction=0.5,
+                                              entropy_coef=0.01)  # fmt: skip
+    ppo = AdversarialConfig(optimizer="ppo", ppo_clip=0.1, ppo_epochs=3, ppo_minibatch=64, ppo_target_kl=0.0)
+    assert (ppo.ppo.clip_range, ppo.ppo.epochs, ppo.ppo.minibatch_size, ppo.ppo.target_kl) == (0.1, 3, 64, None)
+    assert config.iteration_steps == config.num_envs * config.rollout_steps
+    assert "trpo" not in config.to_dict() and "ppo" not in config.to_dict()  # the stored layout stays flat
+
+
+def test_option_names_come_from_the_fields() -> None:
+    assert option_name(AdversarialConfig, "torch_threads") == "--threads"
+    assert option_name(AdversarialConfig, "rollout_backend") == "--backend"
+    assert option_name(AdversarialConfig, "num_envs") == "--num-envs"
+    assert option_name(BCConfig, "torch_threads") == option_name(ExpertConfig, "torch_threads") == "--threads"
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"num_envs": 0}, "--num-envs must be >= 1, got 0"),
+        ({"torch_threads": 0}, "--threads must be >= 1, got 0"),
+        ({"rollout_backend": "mpi", "rollout_workers": 1}, "unknown --backend 'mpi'; known: local, ray"),
+        ({"eta0": -1.0}, "--eta0 must be >= 0, got -1.0"),
+        ({"eta_decay": 1.5}, "--eta-decay must be in (0, 1], got 1.5"),
+        ({"alpha": 0.0}, "--alpha must be > 0, got 0.0"),
+        ({"lam": 1.5}, "--lam must be in [0, 1], got 1.5"),
+        ({"disc_lr": 0.0}, "--disc-lr must be > 0, got 0.0"),
+        ({"critic_hidden": (64, 0)}, "--critic-hidden must be layer widths"),
+        ({"reward_form": "x"}, "unknown --reward-form 'x'"),
+        ({"env_kwargs": [1]}, "--env-kwargs must be a mapping"),
+        ({"algo": "gail", "eta_schedule": "bogus"}, "unknown eta schedule 'bogus'"),
+    ],
+)
+def test_validation_is_one_line_and_names_the_option(kw: dict, message: str) -> None:
+    with pytest.raises(MixgailError, match="^" + message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+        AdversarialConfig(**kw)
+
+
+def test_expert_config_checks_its_nested_settings() -> None:
+    ExpertConfig(ppo=PPOConfig(target_kl=None, value_clip=None)).validate()  # None: never / no clipping
+    with pytest.raises(MixgailError, match="^--ppo-epochs must be >= 1"):
+        ExpertConfig(ppo=PPOConfig(epochs=0)).validate()
+    with pytest.raises(MixgailError, match=r"^--trpo-backtrack-coef must be in \(0, 1\]"):
+        ExpertConfig(trpo=TRPOConfig(backtrack_coef=1.5)).validate()
+    with pytest.raises(MixgailError, match="^--num-envs must be >= 1"):
+        ExpertConfig(num_envs=0).validate()
+
+
+def test_a_flat_saved_config_reads_back(tmp_path) -> None:
+    """config.json is flat (as every recorded run's is) and reads back to the same config."""
+    config = AdversarialConfig(algo="mixgail", max_kl=0.02, policy_hidden=(32, 32), env_kwargs={"a": 1})
+    saved = json.loads(json.dumps(config.to_dict()))
+    assert all(not isinstance(v, dict) or k == "env_kwargs" for k, v in saved.items())
+    assert AdversarialConfig.from_saved(saved) == config
+    old = {k: v for k, v in saved.items() if k != "cor_offset"}  # recorded before cor_offset existed
+    assert AdversarialConfig.from_saved(old).cor_offset == 0.0
