@@ -169,14 +169,6 @@ def test_negative_dataset_must_fit_too(tmp_path: Path, capsys: pytest.CaptureFix
     assert not (tmp_path / "run").exists()
 
 
-def test_options_dataclass_lists_every_option() -> None:
-    from mixgail.cli.train import TrainOptions
-
-    names = {f.name for f in dataclasses.fields(TrainOptions)}
-    assert names == {"algo", "env", "expert", "negative", "eta0", "eta_schedule", "eta_decay", "alpha",
-                     "bc_epochs", "steps", "seed", "out", "resume", "force", "quiet", "extra", "address"}  # fmt: skip
-
-
 def test_further_config_options_reach_the_config_and_are_checked(tmp_path, capsys) -> None:
     from mixgail.cli import main
 

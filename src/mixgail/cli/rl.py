@@ -1,39 +1,43 @@
-"""`mixgail expert`: train a PPO or TRPO policy on the env's true reward."""
+"""`mixgail expert`: train a PPO or TRPO policy on the env's true reward.
+
+Every setting is an option generated from :class:`~mixgail.trainers.rl.ExpertConfig`'s fields
+(:mod:`mixgail.cli.options`); one not given keeps the env's preset, else the config's default.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import typer
 
 from mixgail.cli.app import app
 from mixgail.cli.console import console_progress, nothing_to_do, quiet_option, report_interrupt
+from mixgail.cli.options import config_command, config_options, settings_dict
 from mixgail.errors import MixgailError
 from mixgail.outputs import claim_output
+from mixgail.trainers.rl import ExpertConfig
 
-if TYPE_CHECKING:
-    from mixgail.trainers.rl import ExpertConfig
+
+def _preset_fields() -> frozenset[str]:
+    """The ExpertConfig fields that some env's expert preset sets (their default is the env's)."""
+    from mixgail.envs.profiles import profiles
+
+    return frozenset(key for profile in profiles() for key in (profile.expert_preset or {}))
+
+
+EXPERT_OPTIONS = config_options(
+    ("", ExpertConfig), first=("env", "algo", "steps", "seed"), required=("env", "steps"), preset=_preset_fields()
+)
+"""The config options of ``mixgail expert``: every ExpertConfig field (``ppo`` / ``trpo`` as
+``--ppo-*`` / ``--trpo-*``)."""
 
 
 @app.command()
+@config_command(EXPERT_OPTIONS)
 def expert(
-    env: str = typer.Option(..., "--env", help="Env id: RCCar-v0, Racing-v0 or any Gymnasium env with Box actions."),
-    algo: str = typer.Option("ppo", "--algo", help="Policy optimiser: ppo or trpo."),
-    steps: int = typer.Option(..., "--steps", help="Training budget in env steps (summed over sub-envs)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of everything (sub-env i gets seed + i)."),
+    settings: dict[tuple[str, ...], Any],
     out: Path = typer.Option(..., "--out", help="Run directory to write."),
-    num_envs: int | None = typer.Option(None, "--num-envs", help="Parallel sub-envs (default: the env preset)."),
-    rollout_steps: int | None = typer.Option(None, "--rollout-steps", help="Steps per sub-env per iteration."),
-    checkpoint_every: int | None = typer.Option(
-        None, "--checkpoint-every", help="Save checkpoints/policy_<env_steps>.pt every this many env steps (0: final only)."
-    ),
-    eval_every: int | None = typer.Option(
-        None, "--eval-every", help="Evaluate on the true reward every this many env steps (0: at the end only)."
-    ),
-    eval_episodes: int | None = typer.Option(None, "--eval-episodes", help="Episodes per evaluation."),
-    gamma: float | None = typer.Option(None, "--gamma", help="Discount (default: the env preset)."),
-    threads: int = typer.Option(1, "--threads", help="torch threads for this run."),
     force: bool = typer.Option(False, "--force", help="Replace an existing run directory."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its state.pt."),
     quiet: bool = quiet_option(),
@@ -42,33 +46,20 @@ def expert(
     TensorBoard logs, checkpoints, policy.pt (final) and policy_best.pt (best evaluation).
     """
     from mixgail.envs.make import resolve_env_id
-    from mixgail.trainers.rl import ExpertConfig
 
-    if steps <= 0:
-        raise MixgailError(f"--steps must be > 0, got {steps}")
+    given = settings_dict(settings)
     if resume and force:
         raise MixgailError("--resume and --force contradict each other")
-    resolve_env_id(env)  # unknown env: fail before touching --out
-    overrides = {
-        "num_envs": num_envs,
-        "rollout_steps": rollout_steps,
-        "checkpoint_every": checkpoint_every,
-        "eval_every": eval_every,
-        "eval_episodes": eval_episodes,
-        "gamma": gamma,
-    }
-    config = ExpertConfig.for_env(
-        env, algo=algo, steps=steps, seed=seed, torch_threads=threads,
-        **{k: v for k, v in overrides.items() if v is not None},
-    )  # fmt: skip
+    resolve_env_id(given["env"])  # unknown env: fail before touching --out
+    config = ExpertConfig.for_env(given.pop("env"), **given)  # defaults < the env's preset < the options
     config.validate()
     with claim_output(out, "run", force=force, resume=resume, checkpoint="state.pt"):
-        _train(config, out, resume, steps, quiet)
+        _train(config, out, resume, config.steps, quiet)
 
 
 def _train(config: ExpertConfig, out: Path, resume: bool, steps: int, quiet: bool = False) -> None:
     """Train (or resume with the saved config and a new budget), holding --out's lock."""
-    from mixgail.trainers.rl import STATE_KIND, ExpertConfig, train_expert
+    from mixgail.trainers.rl import STATE_KIND, train_expert
 
     if resume:
         from mixgail.checkpoint import load_checkpoint

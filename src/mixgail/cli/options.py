@@ -1,0 +1,280 @@
+"""Command-line options generated from config dataclasses: one option per field.
+
+A config field is declared once, with its docstring (:mod:`mixgail.config_fields`); a command
+lists its config classes and gets, per field,
+
+- the option ``--`` + the field's name with dashes (or the option its metadata names:
+  ``--threads``, ``--backend``), ``--x/--no-x`` for a bool; a nested dataclass field
+  (``ExpertConfig.ppo``) gives one option per field of it, prefixed (``--ppo-clip-range``);
+- the help: the field's docstring; a field of a second config whose docstring differs adds
+  ``<label>: <its docstring>``, a field only the second config has is ``<label>: ...`` alone;
+- the type from the annotation: numbers and words as Click reads them; layer widths
+  (``tuple[int, ...]``) as ``64,64`` or ``[64, 64]``; keyword arguments (``dict``) as
+  ``KEY=VALUE,...`` or a JSON object; ``float | None`` also takes ``none``. A value that does
+  not parse is a one-line usage error (exit 1) naming the option;
+- default None (not given: the config's default, the method's or the env preset's, applies);
+  the help ends with the config's default (``Default: 16.``; ``Default: 10000; bc: 1000.``
+  where the configs differ).
+
+:func:`config_command` gives a command function those options as parameters (a built
+:class:`inspect.Signature`, which Typer reads) and calls it with the given ones as
+``{field path: value}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import inspect
+import json
+import types
+import typing
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from mixgail.config_fields import field_docs, help_text, nested_option_name, option_name
+
+FieldPath = tuple[str, ...]
+"""A field of a config, nested fields by their parent: ("steps",), ("ppo", "clip_range")."""
+
+
+class _Null:
+    """What ``none`` parses to for a ``float | None`` field (None itself means "not given")."""
+
+    def __repr__(self) -> str:
+        return "none"
+
+
+NULL = _Null()
+
+
+@dataclass(frozen=True)
+class ConfigOption:
+    """One command-line option that sets one config field."""
+
+    path: FieldPath
+    """The field it sets (nested: parent, field)."""
+    option: str
+    """The option, e.g. ``--num-envs``."""
+    kind: Any
+    """The field's type (resolved annotation)."""
+    help: str
+    """The field's docstring as one line (with other configs' differing docstrings and the
+    defaults)."""
+    default: Any
+    """The first config's default; dataclasses.MISSING when none."""
+    required: bool = False
+    param_type: Any = None
+    """The parameter's type when not the field's (a Path for a dataset path)."""
+
+    @property
+    def param(self) -> str:
+        """The Python parameter name (unique within a command)."""
+        return "_".join(self.path)
+
+    def parameter(self) -> inspect.Parameter:
+        """The typer.Option parameter for this option."""
+        kind = self.param_type or self.kind
+        if kind == str | None:
+            kind = str  # none given: the config's own default (e.g. the method's eta schedule)
+        extra: dict[str, Any] = {}
+        decls = [self.option]
+        if kind is bool:
+            decls = [f"{self.option}/--no-{self.option[2:]}"]
+        elif kind not in (int, float, str, Path):
+            parser = _parser(self.option, kind)
+            extra["parser"], extra["metavar"] = parser, parser.metavar  # type: ignore[attr-defined]
+            kind = object
+        option = typer.Option(... if self.required else None, *decls, help=self.help, show_default=False, **extra)
+        annotation = kind if self.required else kind | None
+        return inspect.Parameter(self.param, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=annotation)
+
+
+def _shown(default: Any) -> str | None:
+    """How --help shows a config default (None: not shown)."""
+    if default is dataclasses.MISSING or default in ("", None, {}):
+        return None
+    if isinstance(default, bool):
+        return "on" if default else "off"
+    if isinstance(default, tuple):
+        return ",".join(str(v) for v in default)
+    if isinstance(default, dict):
+        return json.dumps(default)
+    return str(default)
+
+
+def _defaults_note(defaults: list[tuple[str, Any]], preset: bool) -> str:
+    """`` Default: X.`` (``; bc: Y`` for a second config's other default), or nothing."""
+    shown = [(label, _shown(d)) for label, d in defaults]
+    parts = [text if not label else f"{label}: {text}" for index, (label, text) in enumerate(shown)
+             if text is not None and (index == 0 or text != shown[0][1])]  # fmt: skip
+    if not parts:
+        return ""
+    return f" Default: {'; '.join(parts)}{' (or the env preset)' if preset else ''}."
+
+
+def config_options(
+    *configs: tuple[str, type],
+    first: Sequence[str] = (),
+    required: Sequence[str] = (),
+    param_types: dict[str, Any] | None = None,
+    helps: dict[str, str] | None = None,
+    preset: Collection[str] = (),
+) -> list[ConfigOption]:
+    """One :class:`ConfigOption` per field of the ``(label, config class)`` pairs, in field
+    order, the fields named in ``first`` first.
+
+    Args:
+        configs: the first config's fields, docstrings and defaults lead; a later one's own
+            fields are added, its differing docstrings and defaults labelled (``"bc: ..."``).
+        required: fields the command cannot do without (no default).
+        param_types: field -> parameter type where not the field's (``Path``).
+        helps: field -> help where the command gives the field another meaning than the
+            configs (``--algo`` of ``mixgail train``, whose choices include bc).
+        preset: fields whose default an env's preset may replace (said in the help).
+    """
+    param_types, helps = param_types or {}, helps or {}
+    found: dict[str, dict[str, Any]] = {}
+    for label, cls in configs:
+        docs, hints = field_docs(cls), typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            doc, default = help_text(docs.get(f.name, "")), _default(f)
+            entry = found.setdefault(f.name, {"cls": cls, "kind": hints[f.name], "docs": [], "defaults": []})
+            if not any(doc == d for _, d in entry["docs"]):
+                entry["docs"].append((label if entry["docs"] or label else "", doc))
+            entry["defaults"].append((label if entry["defaults"] else "", default))
+    names = [n for n in first if n in found] + [n for n in found if n not in first]
+    options: list[ConfigOption] = []
+    for name in names:
+        entry = found[name]
+        kind, default = entry["kind"], entry["defaults"][0][1]
+        if dataclasses.is_dataclass(kind):  # nested settings: one option per field of theirs
+            options += _nested(name, kind, default, name in preset)
+            continue
+        text = " ".join(f"{label}: {doc}" if label else doc for label, doc in entry["docs"])
+        if name not in required:
+            text += _defaults_note(entry["defaults"], name in preset)
+        options.append(ConfigOption(
+            (name,), option_name(entry["cls"], name), kind, helps.get(name, text), default,
+            required=name in required, param_type=param_types.get(name),
+        ))  # fmt: skip
+    return options
+
+
+def _default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return dataclasses.MISSING
+
+
+def _nested(parent: str, cls: type, default: Any, preset: bool) -> list[ConfigOption]:
+    docs, hints = field_docs(cls), typing.get_type_hints(cls)
+    return [
+        ConfigOption((parent, f.name), nested_option_name(parent, f.name), hints[f.name],
+                     f"{parent}: {help_text(docs.get(f.name, ''))}"
+                     + _defaults_note([("", getattr(default, f.name))], preset), getattr(default, f.name))
+        for f in dataclasses.fields(cls)
+    ]  # fmt: skip
+
+
+def config_command(options: Sequence[ConfigOption]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator: the command gets ``options`` as parameters (after its own) and is called as
+    ``fn(settings, **own)``, ``settings`` = {field path: value} of the options given."""
+
+    def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
+        own = [p for p in inspect.signature(fn, eval_str=True).parameters.values() if p.name != "settings"]
+        params = {p.name for p in own}
+        clash = [o.param for o in options if o.param in params]
+        assert not clash, f"{fn.__name__}: parameters named like config fields: {clash}"
+
+        @functools.wraps(fn)
+        def command(**values: Any) -> Any:
+            settings = {}
+            for option in options:
+                value = values.pop(option.param)
+                if value is not None:
+                    settings[option.path] = None if value is NULL else value
+            return fn(settings, **values)
+
+        generated = [o.parameter() for o in options]
+        own = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in own]
+        command.__signature__ = inspect.Signature([*generated, *own])  # type: ignore[attr-defined]
+        command.__annotations__ = {}
+        return command
+
+    return wrap
+
+
+def settings_dict(settings: dict[FieldPath, Any]) -> dict[str, Any]:
+    """{field path: value} as config keyword arguments (nested fields as dicts of theirs)."""
+    out: dict[str, Any] = {}
+    for path, value in settings.items():
+        if len(path) == 1:
+            out[path[0]] = value
+        else:
+            out.setdefault(path[0], {})[path[1]] = value
+    return out
+
+
+# ------------------------------------------------------------ values that Click does not read
+def _parser(option: str, kind: Any) -> Callable[[str], Any]:
+    """text -> value for a field of type ``kind``; a bad text is one usage error naming ``option``."""
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    if origin is tuple and args[:1] == (int,):
+        parse, metavar = _widths, "<int,...>"
+    elif origin is dict:
+        parse, metavar = _keywords, "<KEY=VALUE,...|JSON>"
+    elif origin in (typing.Union, types.UnionType) and type(None) in args and len(args) == 2:
+        inner = next(a for a in args if a is not type(None))
+        parse, metavar = (lambda text: NULL if text.strip().lower() == "none" else inner(text)), f"<{inner.__name__}|none>"
+    else:
+        raise TypeError(f"{option}: no command-line form for a field of type {kind}")
+
+    def parser(text: Any) -> Any:
+        if not isinstance(text, str):  # a default passes through
+            return text
+        try:
+            return parse(text)
+        except (ValueError, TypeError) as exc:
+            raise typer.BadParameter(f"{text!r}: {exc}", param_hint=f"'{option}'") from None
+
+    parser.metavar = metavar  # type: ignore[attr-defined]
+    return parser
+
+
+def _widths(text: str) -> tuple[int, ...]:
+    """``64,64`` / ``[64, 64]`` / ``64 64`` -> (64, 64)."""
+    items = text.strip().strip("[]()").replace(",", " ").split()
+    try:
+        return tuple(int(item) for item in items)
+    except ValueError:
+        raise ValueError("expected layer widths, integers separated by commas (e.g. 64,64)") from None
+
+
+def _keywords(text: str) -> dict[str, Any]:
+    """``KEY=VALUE,...`` (each VALUE JSON if it reads as JSON, else text) or a JSON object."""
+    text = text.strip()
+    if text.startswith("{"):
+        try:
+            value = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"not a JSON object ({exc})") from None
+        if not isinstance(value, dict):
+            raise ValueError("expected a JSON object")
+        return value
+    out: dict[str, Any] = {}
+    for item in filter(None, (i.strip() for i in text.split(","))):
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError("expected KEY=VALUE[,KEY=VALUE...] or a JSON object")
+        try:
+            out[key.strip()] = json.loads(raw)
+        except ValueError:
+            out[key.strip()] = raw.strip()
+    return out
