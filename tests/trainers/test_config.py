@@ -36,10 +36,12 @@ def test_configs_are_frozen(cls: type) -> None:
 
 def test_replace_makes_a_checked_copy() -> None:
     config = AdversarialConfig(algo="gail")
-    longer = dataclasses.replace(config, steps=1000)
-    assert (config.steps, longer.steps) == (500_000, 1000)
+    longer = config.replace(steps=1000)
+    assert (config.steps, longer.steps) == (500_000, 1000) and longer == dataclasses.replace(config, steps=1000)
     with pytest.raises(MixgailError, match="^--steps must be > 0, got 0$"):
-        dataclasses.replace(config, steps=0)
+        config.replace(steps=0)
+    with pytest.raises(MixgailError, match="^--batch-size must be >= 1, got 0$"):
+        BCConfig().replace(batch_size=0)
 
 
 def test_normalised_values_as_given() -> None:

@@ -22,7 +22,6 @@ from N rollout workers (local processes or Ray actors) that get the weights ever
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import math
 import os
@@ -143,7 +142,7 @@ class AdversarialTrainer:
                 raise MixgailError(
                     f"the run's env_kwargs {config.env_kwargs} differ from the data's {expert.env_kwargs}"
                 )
-            config = self.config = dataclasses.replace(config, env_kwargs=dict(expert.env_kwargs))  # the data's env
+            config = self.config = config.replace(env_kwargs=dict(expert.env_kwargs))  # the data defines the env
         self.expert = expert
         self.negative = negative if config.uses_negative else None
         self.out_dir = Path(out_dir) if out_dir is not None else None

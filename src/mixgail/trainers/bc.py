@@ -48,6 +48,11 @@ BC_COLUMNS = ["bc_steps", "env_steps", "bc/loss", "bc/nll", "bc/entropy", "bc/ms
 """The first columns of a BC run's progress.csv, in order."""
 
 
+def _option(name: str) -> str:
+    """The ``mixgail train`` option of BCConfig field ``name`` (what the error messages name)."""
+    return option_name(BCConfig, name)
+
+
 @dataclass(frozen=True)
 class BCConfig:
     """Hyperparameters of a behaviour-cloning run (each docstring is the ``mixgail train --algo bc``
@@ -113,10 +118,9 @@ class BCConfig:
         d["policy_hidden"] = list(self.policy_hidden)
         return {"algo": "bc", **d}
 
-
-def _option(name: str) -> str:
-    """The ``mixgail train`` option of BCConfig field ``name`` (what the error messages name)."""
-    return option_name(BCConfig, name)
+    def replace(self, **changes: Any) -> BCConfig:
+        """A copy with ``changes`` (checked again); the config itself is frozen."""
+        return dataclasses.replace(self, **changes)
 
 
 def train_bc(
@@ -137,7 +141,7 @@ def train_bc(
     from mixgail.evaluation import eval_protocol
     from mixgail.trainers.scaling import score_reference_for_run
 
-    config = dataclasses.replace(config, env=resolve_env_id(config.env))  # validates
+    config = config.replace(env=resolve_env_id(config.env))  # validated
     torch.set_num_threads(config.torch_threads)
     seed_everything(config.seed)
     probe = make_vec_env(config.env, 1, **config.env_kwargs)

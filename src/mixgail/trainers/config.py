@@ -312,6 +312,10 @@ class AdversarialConfig:
         """Env steps per iteration (T * B)."""
         return self.num_envs * self.rollout_steps
 
+    def replace(self, **changes: Any) -> AdversarialConfig:
+        """A copy with ``changes`` (checked again); the config itself is frozen."""
+        return dataclasses.replace(self, **changes)
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         for key in ("policy_hidden", "critic_hidden", "disc_hidden"):

@@ -17,7 +17,6 @@ progress bar (or periodic lines off a terminal) on stderr; by default the API is
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Callable
 from typing import Any
@@ -65,7 +64,7 @@ class _Method:
     def train(self, steps: int | None = None) -> dict[str, float]:
         """Train until ``steps`` env steps in total (default: the config's budget)."""
         if steps is not None:
-            self.trainer.config = dataclasses.replace(self.trainer.config, steps=int(steps))  # validates
+            self.trainer.config = self.trainer.config.replace(steps=int(steps))  # validated
             if hasattr(self.trainer.progress, "total"):
                 self.trainer.progress.total = int(steps)
         return self.trainer.train()

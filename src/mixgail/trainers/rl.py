@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from mixgail import config_fields
 from mixgail.algos.critic_fit import fit_critic
 from mixgail.algos.ppo import PPOBatch, PPOConfig, ppo_update
 from mixgail.algos.trpo import TRPOConfig, trpo_step
 from mixgail.checkpoint import load_checkpoint, save_checkpoint
-from mixgail.config_fields import OPTION, check_number, nested_option_name, option_name
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.rollout import RolloutState, collect_rollout
 from mixgail.envs.make import canonical_env_id, make_vec_env, resolve_env_id
@@ -102,7 +102,7 @@ class ExpertConfig:
     with ``mixgail train`` and the score references (docs/evaluation.md)."""
     checkpoint_every: int = 50_000
     """Save checkpoints/policy_<env_steps>.pt every this many env steps; 0: only the final policy."""
-    torch_threads: int = field(default=1, metadata={OPTION: "--threads"})
+    torch_threads: int = field(default=1, metadata={config_fields.OPTION: "--threads"})
     """torch.set_num_threads for this run (1 per worker process is the sweep default)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for the env constructor."""
@@ -150,9 +150,9 @@ class ExpertConfig:
             ("trpo", "backtrack_coef", float, 0.0, False, 1.0), ("trpo", "entropy_coef", float, 0.0, True, None),
             ("trpo", "fisher_fraction", float, 0.0, False, 1.0),
         ):  # fmt: skip
-            value = getattr(getattr(self, parent), name)
+            value, option = getattr(getattr(self, parent), name), config_fields.nested_option_name(parent, name)
             if value is not None or name not in ("target_kl", "value_clip"):  # None: never / no clipping
-                check_number(nested_option_name(parent, name), value, kind, low, inclusive, high)
+                config_fields.check_number(option, value, kind, low, inclusive, high)
 
     @property
     def batch_size(self) -> int:
@@ -189,7 +189,7 @@ class ExpertConfig:
 
 def _option(name: str) -> str:
     """The ``mixgail expert`` option of ExpertConfig field ``name`` (what the error messages name)."""
-    return option_name(ExpertConfig, name)
+    return config_fields.option_name(ExpertConfig, name)
 
 
 EXPERT_PRESETS = ProfileTable("expert_preset", strip_namespace="mixgail/")
