@@ -189,9 +189,9 @@ def config_command(options: Sequence[ConfigOption]) -> Callable[[Callable[..., A
 
     def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
         own = [p for p in inspect.signature(fn, eval_str=True).parameters.values() if p.name != "settings"]
-        params = {p.name for p in own}
-        clash = [o.param for o in options if o.param in params]
-        assert not clash, f"{fn.__name__}: parameters named like config fields: {clash}"
+        names = [p.name for p in own] + [o.param for o in options]
+        opts = [o.option for o in options]
+        assert len(set(names)) == len(names) and len(set(opts)) == len(opts), f"{fn.__name__}: options named twice"
 
         @functools.wraps(fn)
         def command(**values: Any) -> Any:

@@ -20,7 +20,7 @@ import typer
 
 from mixgail.cli.app import app
 from mixgail.cli.console import checkpoint_env_steps, console_progress, nothing_to_do, quiet_option, report_interrupt
-from mixgail.cli.options import config_command, config_options
+from mixgail.cli.options import config_command, config_options, settings_dict
 from mixgail.config_fields import option_name
 from mixgail.errors import MixgailError
 from mixgail.locking import OutputLock
@@ -193,7 +193,7 @@ def train(
     quiet: bool = quiet_option(),
 ) -> None:
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
-    given = {path[0]: value for path, value in settings.items()}
+    given = settings_dict(settings)
     algo, env, expert, steps = (given.pop(k) for k in ("algo", "env", "expert", "steps"))
     negative = given.pop("negative", None)
     if paper:
