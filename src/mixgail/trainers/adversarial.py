@@ -154,7 +154,7 @@ class AdversarialTrainer(ConfigLearner):
                 raise MixgailError(
                     f"the run's env_kwargs {config.env_kwargs} differ from the data's {expert.env_kwargs}"
                 )
-            config.env_kwargs = dict(expert.env_kwargs)  # the data defines the env
+            config = self.config = config.replace(env_kwargs=dict(expert.env_kwargs))  # the data defines the env
         self.expert = expert
         self.negative = negative if config.uses_negative else None
         self.out_dir = Path(out_dir) if out_dir is not None else None
