@@ -65,11 +65,12 @@ def experiment(
     force: bool = typer.Option(False, "--force", help="Delete and rerun the runs in --out made with other settings (refused without it)."),
     paper: bool = typer.Option(False, "--paper", help="The paper's settings of the method for every run (see mixgail train --paper); a --set that contradicts them is refused."),
     tuned: Path = typer.Option(None, "--tuned", help="A tuning.json written by mixgail tune for this preset: each method runs with its own chosen settings."),
+    methods: str = typer.Option("", "--methods", help="LABEL,...: run only these methods of the preset (labels or directory names); the other methods' runs in --out are left as they are."),
     quiet: bool = quiet_option(),
 ) -> None:
     """Run one of the paper's tables (or the evidence matrix) as a sweep and write its report."""
     from mixgail.envs.make import resolve_env_id
-    from mixgail.experiments.presets import make_preset
+    from mixgail.experiments.presets import make_preset, select_methods
     from mixgail.experiments.report import render_markdown
     from mixgail.experiments.runner import run_experiment
     from mixgail.errors import MixgailError
@@ -84,6 +85,8 @@ def experiment(
         from mixgail.experiments.tuning import load_tuned
 
         chosen = load_tuned(tuned, chosen)
+    if methods:
+        chosen = select_methods(chosen, methods.split(","))
     overrides = parse_settings(settings, chosen)
     if paper:
         from mixgail.trainers.config import with_paper_settings

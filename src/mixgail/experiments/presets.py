@@ -25,7 +25,8 @@ CoR (``--set cor_method=knn``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from mixgail.envs.profiles import ProfileTable, env_profile
@@ -182,3 +183,22 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
         title = "Table II: MixGAIL at expert:negative ratios 8:2, 7:3, 5:5 (equal total pairs)"
     return Preset(name=name, title=f"{title} on {env}", env=env, methods=methods, steps=budget,
                   env_kwargs=dict(env_kwargs or {}))
+
+
+def select_methods(preset: Preset, names: Sequence[str]) -> Preset:
+    """``preset`` with only the methods named in ``names`` (labels or slugs, any case), in the
+    preset's order; a one-line MixgailError for a name that is not one of its methods.
+
+    Runs of the other methods already in the experiment directory are left as they are, so a
+    column can be added to (or rerun in) an experiment without running the rest again.
+    """
+    wanted = [n.strip() for n in names if n.strip()]
+    if not wanted:
+        raise MixgailError("--methods names no method")
+    known = {m.label.lower(): m for m in preset.methods} | {m.slug: m for m in preset.methods}
+    unknown = [n for n in wanted if n.lower() not in known]
+    if unknown:
+        raise MixgailError(f"--methods {', '.join(unknown)}: not a method of {preset.name}; its methods: "
+                           f"{', '.join(m.label for m in preset.methods)}")
+    chosen = {known[n.lower()].label for n in wanted}
+    return replace(preset, methods=tuple(m for m in preset.methods if m.label in chosen))

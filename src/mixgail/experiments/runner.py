@@ -166,7 +166,8 @@ def run_experiment(
     check_existing_runs(make_specs(preset, seeds, out, planned_data(preset, out), overrides), force=force, log=log)
     data = prepare_data(preset, out, log, progress=show_progress)
     specs = make_specs(preset, seeds, out, data, overrides)
-    log(f"{len(specs)} runs ({len(preset.methods)} methods x {seeds} seeds, {preset.steps:,} env steps each) "
+    n = len(preset.methods)
+    log(f"{len(specs)} runs ({n} method{'s' if n != 1 else ''} x {seeds} seeds, {preset.steps:,} env steps each) "
         f"on the {backend} backend")
     results = run_sweep(specs, backend=backend, workers=workers, address=address, show_progress=show_progress, log=log)
     failed = [r for r in results if r.status == "failed"]
