@@ -69,6 +69,18 @@ def test_bc_run(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path:
     Policy.load(out / "policy.pt", env_id="Pendulum-v1")
 
 
+def test_bc_resume_continues_to_a_larger_budget(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path
+) -> None:
+    out = tmp_path / "run"
+    assert run(capsys, *train_args(expert_path, out))[0] == 0
+    code, stdout, err = run(capsys, *train_args(expert_path, out, "--resume"))
+    assert code == 0 and "nothing to do" in stdout and "20 gradient steps" in stdout, (stdout, err)
+    code, stdout, err = run(capsys, *train_args(expert_path, out, "--resume", steps="40"))
+    assert code == 0 and "bc: 40 gradient steps" in stdout, err
+    assert float(read_progress(out / "progress.csv")[-1]["bc_steps"]) == 40
+
+
 def test_existing_run_needs_force(tmp_path: Path, capsys: pytest.CaptureFixture[str], expert_path: Path) -> None:
     out = tmp_path / "run"
     assert run(capsys, *train_args(expert_path, out))[0] == 0
@@ -144,7 +156,7 @@ def test_corrupt_and_missing_datasets(tmp_path: Path, capsys: pytest.CaptureFixt
         (("--negative", "x", "--eta-decay", "1.5"), "mixgail-gradient", "10", "--eta-decay must be in (0, 1]"),
         (("--negative", "x"), "gail", "10", "does not use negative"),
         (("--bc-epochs", "3"), "bc", "10", "--bc-epochs do(es) not apply to --algo bc"),
-        (("--resume",), "bc", "10", "--resume is not supported for --algo bc"),
+        (("--resume",), "bc", "10", "nothing to resume:"),
         (("--paper", "--cor-offset", "0.5"), "mixgail", "10",
          "--cor-offset 0.5 contradicts --paper (the paper's cor_offset is 0.0); drop one of them"),
         (("--paper", "--reward-form", "logit"), "gail", "10", "--reward-form logit contradicts --paper"),

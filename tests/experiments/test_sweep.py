@@ -196,13 +196,13 @@ def test_ctrl_c_cancels_runs_not_started(how: str, tmp_path: Path, data_dir: Pat
 
 
 def test_expert_and_bc_runs_go_through_the_sweep(tmp_path: Path, data_dir: Path) -> None:
-    """A spec names its kind: an expert run resumes from its state.pt, a BC run starts; both
-    finish with done.json and are skipped the next time."""
+    """A spec names its kind: an expert run resumes from its state.pt, a BC run from its
+    checkpoint.pt; both finish with done.json and are skipped the next time."""
     import dataclasses
     import json
 
     from mixgail.errors import MixgailError
-    from mixgail.trainers.bc import BCConfig
+    from mixgail.trainers.bc import BCConfig, train_bc
     from mixgail.trainers.rl import ExpertConfig, train_expert
 
     expert = ExpertConfig.for_env("Pendulum-v1", steps=256, seed=1, num_envs=2, rollout_steps=64, eval_every=128,
@@ -210,6 +210,8 @@ def test_expert_and_bc_runs_go_through_the_sweep(tmp_path: Path, data_dir: Path)
     half = tmp_path / "expert"
     train_expert(dataclasses.replace(expert, steps=128), half)  # an interrupted run: its state.pt at 128
     bc = BCConfig(env="Pendulum-v1", expert=str(data_dir / "expert"), steps=20, eval_every=10, eval_episodes=1)
+    train_bc(bc.replace(steps=10), tmp_path / "bc")  # interrupted too: its checkpoint.pt at 10
+    first_rows = (tmp_path / "bc" / "progress.csv").read_text()  # timings included: kept by a resume
     specs = [RunSpec(str(half), dataclasses.asdict(expert), kind="expert"),
              RunSpec(str(tmp_path / "bc"), bc.to_dict(), kind="bc")]
     results = run_sweep(specs, workers=2, show_progress=False, log=lambda m: None)
@@ -218,6 +220,7 @@ def test_expert_and_bc_runs_go_through_the_sweep(tmp_path: Path, data_dir: Path)
     assert json.loads((half / "done.json").read_text())["final"]["env_steps"] == 256
     bc_rows = _strip(tmp_path / "bc" / "progress.csv")
     assert [r["bc_steps"] for r in bc_rows] == ["0.0", "10.0", "20.0"]
+    assert (tmp_path / "bc" / "progress.csv").read_text().startswith(first_rows)
     assert results[1].final["bc_steps"] == 20 and "scaled_performance" in results[1].final
     again = run_sweep(specs, workers=2, show_progress=False, log=lambda m: None)
     assert [r.status for r in again] == ["skipped", "skipped"]

@@ -74,6 +74,30 @@ def test_same_seed_same_progress(tmp_path: Path) -> None:
     assert progress("a") == progress("b")
 
 
+def test_a_resumed_run_ends_where_an_unstopped_one_does(tmp_path: Path) -> None:
+    # 600 pairs in batches of 64: the stop at 20 steps falls inside the third epoch, so the
+    # minibatch stream's position is part of what must come back.
+    expert = pendulum_expert(600)
+    config = BCConfig(env="Pendulum-v1", steps=45, eval_every=15, eval_episodes=1, batch_size=64, seed=3)
+    whole, _ = train_bc(config, tmp_path / "whole", expert=expert)
+    train_bc(config.replace(steps=20), tmp_path / "split", expert=expert)
+    assert (tmp_path / "split" / "checkpoint.pt").is_file()
+    with pytest.raises(MixgailError, match="different configuration"):
+        train_bc(config.replace(lr=1e-2), tmp_path / "split", expert=expert, resume=True)
+    resumed, _ = train_bc(config, tmp_path / "split", expert=expert, resume=True)
+    whole_state, resumed_state = whole.state_dict(), resumed.state_dict()
+    assert list(whole_state) == list(resumed_state)
+    for key, value in whole_state.items():  # weights, normaliser statistics and its extra state
+        same = np.array_equal(value.numpy(), resumed_state[key].numpy()) if hasattr(value, "numpy") \
+            else value == resumed_state[key]
+        assert same, key
+    rows = {name: {float(r["bc_steps"]): r for r in read_progress(tmp_path / name / "progress.csv")}
+            for name in ("whole", "split")}
+    assert sorted(rows["whole"]) == [0, 15, 30, 45] and sorted(rows["split"]) == [0, 15, 20, 30, 45]
+    for step in (0, 15, 30, 45):  # the same evaluations (the row at 20 ended the first budget)
+        assert rows["split"][step]["eval_return"] == rows["whole"][step]["eval_return"], step
+
+
 def test_config_and_dataset_checks(tmp_path: Path) -> None:
     with pytest.raises(MixgailError, match="--steps must be > 0"):
         BCConfig(steps=0)

@@ -19,7 +19,6 @@ statistics), then holds it fixed for the BC epochs; during RL it keeps running o
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -100,16 +99,44 @@ def prepare_bc_data(
     return obs_norm, actions
 
 
-def minibatches(num_rows: int, batch_size: int, generator: torch.Generator) -> Iterator[torch.Tensor]:
+class MinibatchStream:
     """Endless index batches: each epoch is a fresh permutation, cut into ``batch_size`` pieces.
 
-    The last piece of an epoch may be smaller (every pair is seen once per epoch).
+    The last piece of an epoch may be smaller (every pair is seen once per epoch). The stream
+    resumes exactly: :meth:`state_dict` holds the generator, the current epoch's permutation
+    and the position in it.
     """
-    if num_rows < 1 or batch_size < 1:
-        raise MixgailError(f"need rows >= 1 and batch_size >= 1, got {num_rows} and {batch_size}")
-    while True:
-        order = torch.randperm(num_rows, generator=generator)
-        yield from torch.split(order, batch_size)
+
+    def __init__(self, num_rows: int, batch_size: int, generator: torch.Generator) -> None:
+        if num_rows < 1 or batch_size < 1:
+            raise MixgailError(f"need rows >= 1 and batch_size >= 1, got {num_rows} and {batch_size}")
+        self.num_rows, self.batch_size, self.generator = int(num_rows), int(batch_size), generator
+        self._order: torch.Tensor | None = None
+        self._position = 0
+
+    def __iter__(self) -> MinibatchStream:
+        return self
+
+    def __next__(self) -> torch.Tensor:
+        """The next (<= batch_size,) int64 index batch."""
+        if self._order is None or self._position >= self.num_rows:
+            self._order = torch.randperm(self.num_rows, generator=self.generator)
+            self._position = 0
+        batch = self._order[self._position : self._position + self.batch_size]
+        self._position += self.batch_size
+        return batch
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"generator": self.generator.get_state(), "order": self._order, "position": self._position}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.generator.set_state(state["generator"])
+        self._order, self._position = state["order"], int(state["position"])
+
+
+def minibatches(num_rows: int, batch_size: int, generator: torch.Generator) -> MinibatchStream:
+    """A :class:`MinibatchStream` of ``num_rows`` rows (endless, resumable)."""
+    return MinibatchStream(num_rows, batch_size, generator)
 
 
 def bc_step(

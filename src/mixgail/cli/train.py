@@ -95,8 +95,6 @@ class TrainOptions:
             ] + (["--address"] if self.address else [])  # fmt: skip
             if given:
                 raise MixgailError(f"{', '.join(given)} do(es) not apply to --algo bc (its --steps are gradient steps)")
-            if self.resume:
-                raise MixgailError("--resume is not supported for --algo bc (rerun it with --force)")
             return
         uses_negative = METHODS[self.algo].uses_negative
         if uses_negative and self.negative is None:
@@ -132,12 +130,21 @@ def run_training(options: TrainOptions) -> None:
     if options.negative is not None and not options.negative.exists():
         raise MixgailError(f"{options.negative}: dataset not found")
     if isinstance(config, BCConfig):
+        from mixgail.checkpoint import load_checkpoint
         from mixgail.data.demonstrations import load_demonstrations
+        from mixgail.trainers.bc import CHECKPOINT_FILE as BC_CHECKPOINT
+        from mixgail.trainers.bc import CHECKPOINT_KIND as BC_KIND
         from mixgail.trainers.bc import train_bc
 
         expert = load_demonstrations(options.expert, env=config.env, label="expert")  # fails before --force deletes
-        with _claim(options, checkpoint="policy.pt"):
-            _, last = train_bc(config, options.out, expert=expert)  # seconds: no progress bar
+        with _claim(options, checkpoint=BC_CHECKPOINT):
+            if options.resume:
+                done = int(load_checkpoint(options.out / BC_CHECKPOINT, kind=BC_KIND)["bc_steps"])
+                if done >= options.steps:
+                    typer.echo(f"nothing to do: {options.out} is at {done:,} gradient steps, --steps is "
+                               f"{options.steps:,}; give a larger --steps to train further")
+                    return
+            _, last = train_bc(config, options.out, expert=expert, resume=options.resume)  # seconds: no progress bar
         typer.echo(
             f"bc: {options.steps} gradient steps, eval return {last['eval_return']:.4g}, "
             f"scaled performance {last['scaled_performance']:.3f}; policy at {options.out / 'policy.pt'}"

@@ -72,14 +72,14 @@ def _train_bc(fields: dict[str, Any], run_dir: Path, resume: bool) -> dict[str, 
     unknown = set(fields) - names - {"algo"}  # BCConfig.to_dict() adds algo = bc
     if unknown:
         raise MixgailError(f"unknown BC config fields: {', '.join(sorted(unknown))}")
-    _, last = train_bc(BCConfig(**{k: v for k, v in fields.items() if k in names}), run_dir)
+    _, last = train_bc(BCConfig(**{k: v for k, v in fields.items() if k in names}), run_dir, resume=resume)
     return {k: float(v) for k, v in last.items() if isinstance(v, (int, float)) and not k.startswith("time/")}
 
 
 RUN_KINDS: dict[str, RunKind] = {
     "adversarial": RunKind("checkpoint.pt", _train_adversarial),
     "expert": RunKind("state.pt", _train_expert),
-    "bc": RunKind(None, _train_bc),
+    "bc": RunKind("checkpoint.pt", _train_bc),
 }
 """``RunSpec.kind`` -> how it runs: ``adversarial`` (``config``: AdversarialConfig fields),
 ``expert`` (ExpertConfig fields, ``mixgail expert``) and ``bc`` (BCConfig fields)."""

@@ -11,7 +11,8 @@ the true reward every ``eval_every`` gradient steps (and before the first one) w
   means over the gradient steps since the previous row, the first row's over the whole data;
   ``time/sps`` and ``time/elapsed`` as in every run, :mod:`mixgail.trainers.driver`);
 - ``tb/``: the same scalars for TensorBoard, at ``step = bc_steps``;
-- ``policy.pt``: the final policy, loadable with ``Policy.load``.
+- ``policy.pt``: the final policy, loadable with ``Policy.load``;
+- ``checkpoint.pt``: the resumable state after the last row (``--resume`` continues from it).
 """
 
 from __future__ import annotations
@@ -41,7 +42,20 @@ from mixgail.data.demonstrations import Demonstrations, load_demonstrations
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
 from mixgail.seeding import seed_everything
-from mixgail.trainers.driver import ConfigLearner, Evaluation, RunDriver, RunPlan, StateParts
+from mixgail.trainers.driver import (
+    Attributes,
+    ConfigLearner,
+    Evaluation,
+    GlobalRNG,
+    RunDriver,
+    RunPlan,
+    StateParts,
+    train_or_resume,
+)
+
+CHECKPOINT_FILE = "checkpoint.pt"
+"""A BC run's resumable checkpoint, in its run directory."""
+CHECKPOINT_KIND = "bc-run"
 
 BC_COLUMNS = ["bc_steps", "env_steps", "bc/loss", "bc/nll", "bc/entropy", "bc/mse", "bc/std",
               "eval_return", "scaled_performance"]  # fmt: skip
@@ -127,7 +141,10 @@ class BCTrainer(ConfigLearner):
     """Behaviour cloning as a run-driver learner (:mod:`mixgail.trainers.driver`): one
     iteration is the gradient steps up to the next evaluation (``eval_every``, or the end of
     the budget), so every progress row has an evaluation; the row before the first step
-    carries the loss over the whole data. BC keeps no resumable checkpoint.
+    carries the loss over the whole data. Each iteration ends with ``checkpoint.pt``
+    (:data:`CHECKPOINT_FILE`: the policy with its normaliser, the optimiser, the minibatch
+    stream, the counters); :meth:`resume` continues from it exactly, to the same weights as a
+    run that was never stopped.
 
     Args:
         config: the run's configuration (validated; ``env`` resolved to its registered id).
@@ -169,8 +186,8 @@ class BCTrainer(ConfigLearner):
         self.rollouts = None
         self.iteration = 0
         self.bc_steps = 0
-        plan = RunPlan(kind="bc-run", checkpoint_file=None, eval_every=config.eval_every, eval_at_start=True,
-                       progress_key="bc_steps", columns=tuple(BC_COLUMNS))
+        plan = RunPlan(kind=CHECKPOINT_KIND, checkpoint_file=CHECKPOINT_FILE, eval_every=config.eval_every,
+                       eval_at_start=True, checkpoint_every=1, progress_key="bc_steps", columns=tuple(BC_COLUMNS))
         evaluation = Evaluation(config.env, self.protocol, config.env_kwargs, self.reference)
         self.driver = RunDriver(self, plan, evaluation, out_dir, progress=progress)
 
@@ -178,6 +195,13 @@ class BCTrainer(ConfigLearner):
         """Run the budget; returns the last progress row."""
         self.driver.run()
         return self.driver.last_row
+
+    def resume(self) -> None:
+        """Continue from the run directory's ``checkpoint.pt`` (same config; the budget may grow)."""
+        self.driver.resume()
+
+    def close(self) -> None:
+        """Nothing to release (BC holds no env)."""
 
     def iterate(self) -> dict[str, float]:
         """The gradient steps up to the next evaluation; their mean ``bc/*`` stats."""
@@ -216,17 +240,28 @@ class BCTrainer(ConfigLearner):
         return self.config.to_dict()
 
     def check_resumable(self, state: dict[str, Any], path: Path) -> None:
-        raise MixgailError("BC runs keep no checkpoint to resume from")
+        saved = dict(state.get("config") or {})
+        if {**saved, "steps": self.config.steps} != self.config.to_dict():
+            raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
 
     def policy_metadata(self) -> dict[str, Any]:
         return {"env_steps": 0, "bc_steps": self.bc_steps, "algo": "bc"}
 
     def state_parts(self) -> StateParts:
-        return StateParts()
+        """The policy (weights and normaliser), the optimiser, the minibatch stream, the counters."""
+        return (
+            StateParts()
+            .add("policy", self.policy)
+            .add("optimizer", self.optimizer)
+            .add("minibatches", self._batches)
+            .merge(Attributes(self, iteration=int, bc_steps=int))
+            .add("rng", GlobalRNG())
+        )
 
 
 def train_bc(
-    config: BCConfig, out_dir: str | os.PathLike | None, expert: Demonstrations | None = None
+    config: BCConfig, out_dir: str | os.PathLike | None, expert: Demonstrations | None = None,
+    resume: bool = False,
 ) -> tuple[Policy, dict[str, float]]:
     """Behaviour-clone a fresh policy on the expert data; write the run into ``out_dir``.
 
@@ -235,10 +270,11 @@ def train_bc(
         out_dir: run directory (created); None writes nothing (tests, notebooks).
         expert: the dataset, if already loaded; otherwise read from ``config.expert`` (and
             checked against the env's spaces).
+        resume: continue the run in ``out_dir`` from its ``checkpoint.pt``.
 
     Returns:
         The trained policy and the last progress row.
     """
     trainer = BCTrainer(config, out_dir, expert)
-    last = trainer.train()
+    last = train_or_resume(trainer, resume)
     return trainer.policy, last
