@@ -37,6 +37,7 @@ import torch
 
 from mixgail.algos.bc import bc_pretrain
 from mixgail.algos.critic_fit import fit_critic
+from mixgail.algos.discriminator_fit import DemoTensors, DiscriminatorFit
 from mixgail.data.buffer import RolloutBatch
 from mixgail.data.demonstrations import Demonstrations, check_fits_env
 from mixgail.envs.make import EnvSource, canonical_env_id, check_env_source, make_vec_env
@@ -47,7 +48,6 @@ from mixgail.nets.discriminator import Discriminator
 from mixgail.nets.policy import Policy
 from mixgail.rewards.constraint import ConstraintReward
 from mixgail.rewards.cor_term import CorTerm
-from mixgail.rewards.gail import discriminator_stats
 from mixgail.rewards.term import RewardContext, RewardTerm
 from mixgail.seeding import seed_everything
 from mixgail.trainers.common import combine_advantages, head_advantages, policy_inputs
@@ -191,14 +191,6 @@ class AdversarialTrainer(ConfigLearner):
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr)
         self.policy_optimizer = make_policy_optimizer(config, self.policy.actor)
 
-        # Demonstrations in the forms the loop consumes.
-        self.expert_obs = _t(expert.obs)
-        self.expert_actions = _t(self.policy.to_actor(expert.actions)).clamp(-1, 1)
-        self.expert_terminated = torch.as_tensor(expert.terminated)
-        if self.negative is not None:
-            self.negative_obs = _t(self.negative.obs)
-            self.negative_actions = _t(self.policy.to_actor(self.negative.actions)).clamp(-1, 1)
-            self.negative_terminated = torch.as_tensor(self.negative.terminated)
         # The method's parts (trainers/factories.py): its reward terms, in the order of the
         # advantage sum, D's loss, and the weight schedule.
         self.method = method_spec(config.algo)
@@ -209,6 +201,11 @@ class AdversarialTrainer(ConfigLearner):
         self.iteration = 0
         self.env_steps = 0
         self.disc_gen = torch.Generator().manual_seed(config.seed + 1)
+        self.disc_fit = DiscriminatorFit(
+            self.disc, self.disc_opt, self.disc_gen, self._demo_tensors(expert),
+            self._demo_tensors(self.negative) if self.method.disc_negatives else None,
+            self.method.disc_loss, config.disc_epochs, config.disc_minibatch, config.absorbing,
+        )  # fmt: skip
         self.critic_gen = torch.Generator().manual_seed(config.seed + 2)
         self.rollouts.start(config.seed, self.policy)
         # Initial states s0 for the conditional eta rule (eqs. 12-13): first observations of a
@@ -331,42 +328,15 @@ class AdversarialTrainer(ConfigLearner):
     def update_discriminator(
         self, policy_obs: torch.Tensor, policy_actions: torch.Tensor, policy_terminated: torch.Tensor | None = None
     ) -> dict[str, float]:
-        """Algorithm 1 line 3 (or eq. 16 for mixgail-gradient): ``disc_epochs`` passes over the
-        policy batch, each minibatch against an expert (and negative) minibatch of equal size.
-        With ``absorbing``, each side also gets one absorbing-state sample per terminated
-        transition in its minibatch (``policy_terminated (N,)`` bool for the policy batch)."""
-        cfg = self.config
-        n = len(policy_obs)
-        size = min(cfg.disc_minibatch, n)
-        for _ in range(cfg.disc_epochs):
-            order = torch.randperm(n, generator=self.disc_gen)
-            for start in range(0, n - size + 1, size):
-                idx = order[start : start + size]
-                e_idx = torch.randint(len(self.expert_obs), (size,), generator=self.disc_gen)
-                logits_p = self.disc(policy_obs[idx], policy_actions[idx])
-                logits_e = self.disc(self.expert_obs[e_idx], self.expert_actions[e_idx])
-                if cfg.absorbing:
-                    logits_p = self._with_absorbing(logits_p, policy_terminated[idx])
-                    logits_e = self._with_absorbing(logits_e, self.expert_terminated[e_idx])
-                logits_n = None
-                if self.method.disc_negatives:  # eq. 16: a negative minibatch of the same size
-                    n_idx = torch.randint(len(self.negative_obs), (size,), generator=self.disc_gen)
-                    logits_n = self.disc(self.negative_obs[n_idx], self.negative_actions[n_idx])
-                    if cfg.absorbing:
-                        logits_n = self._with_absorbing(logits_n, self.negative_terminated[n_idx])
-                loss = self.method.disc_loss(logits_p, logits_e, logits_n, self.eta)
-                self.disc_opt.zero_grad()
-                loss.backward()
-                self.disc_opt.step()
-        with torch.no_grad():
-            e_idx = torch.randint(len(self.expert_obs), (min(n, 4096),), generator=self.disc_gen)
-            return discriminator_stats(
-                self.disc(policy_obs, policy_actions), self.disc(self.expert_obs[e_idx], self.expert_actions[e_idx])
-            )
+        """Algorithm 1 line 3 (or eq. 16 for mixgail-gradient), at the current eta
+        (:class:`mixgail.algos.discriminator_fit.DiscriminatorFit`); ``policy_terminated (N,)``
+        bool for the absorbing states."""
+        return self.disc_fit.step(policy_obs, policy_actions, policy_terminated, self.eta)
 
-    def _with_absorbing(self, logits: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
-        """``logits (M,)`` plus one absorbing-state logit per terminated transition."""
-        return torch.cat([logits, self.disc.absorbing_logits(int(terminated.sum()))])
+    def _demo_tensors(self, demos: Demonstrations) -> DemoTensors:
+        """A dataset as D consumes it: raw obs, actor-space actions, termination flags."""
+        return DemoTensors(_t(demos.obs), _t(self.policy.to_actor(demos.actions)).clamp(-1, 1),
+                           torch.as_tensor(demos.terminated))
 
     def add_rewards(self, batch: RolloutBatch, obs: torch.Tensor, actions: torch.Tensor) -> dict[str, float]:
         """The reward terms, an explicit step before the advantages (eq. 10): each term's reward

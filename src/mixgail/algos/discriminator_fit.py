@@ -1,0 +1,95 @@
+"""Algorithm 1 line 3: one discriminator step, D_i -> D_{i+1}, on the iteration's policy batch.
+
+The method decides the loss (:mod:`mixgail.trainers.factories`: the plain GAIL loss, or eq. 16
+with negatives for gradient-affecting MixGAIL); this module only draws the minibatches and
+steps the optimiser, in the same order for every method, so that a run is reproducible from
+the generator's state alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from mixgail.nets.discriminator import Discriminator
+from mixgail.rewards.gail import discriminator_stats
+
+DiscLoss = Callable[[torch.Tensor, torch.Tensor, "torch.Tensor | None", float], torch.Tensor]
+"""(logits_policy (M,), logits_expert (M,), logits_negative (M,) or None, eta) -> scalar loss."""
+
+
+@dataclass(frozen=True)
+class DemoTensors:
+    """One demonstration set in the forms D consumes (P pairs)."""
+
+    obs: torch.Tensor
+    """(P, D) float32 raw observations."""
+    actions: torch.Tensor
+    """(P, A) float32 actor-space actions in [-1, 1]."""
+    terminated: torch.Tensor
+    """(P,) bool: the transition ended its episode by termination (DAC's absorbing states)."""
+
+
+class DiscriminatorFit:
+    """``epochs`` passes over the policy batch in minibatches of ``minibatch`` rows, each against
+    an expert minibatch of the same size drawn with replacement (and a negative one, when
+    ``negative`` is given: eq. 16), then the diagnostics on the whole batch.
+
+    Args:
+        disc: the discriminator (stepped in place).
+        optimizer: over ``disc``'s parameters.
+        generator: the torch RNG of every draw (its state is part of the run's checkpoint).
+        expert: the expert demonstrations.
+        negative: the negative demonstrations, for a loss that uses them (None: it does not).
+        loss: the method's minibatch loss.
+        epochs: passes over the policy batch per step.
+        minibatch: rows per minibatch (at most the batch's size).
+        absorbing: DAC: each side also gets one absorbing-state sample per terminated
+            transition in its minibatch (docs/rewards.md).
+    """
+
+    def __init__(self, disc: Discriminator, optimizer: torch.optim.Optimizer, generator: torch.Generator,
+                 expert: DemoTensors, negative: DemoTensors | None, loss: DiscLoss, epochs: int, minibatch: int,
+                 absorbing: bool) -> None:
+        self.disc, self.optimizer, self.generator = disc, optimizer, generator
+        self.expert, self.negative, self.loss = expert, negative, loss
+        self.epochs, self.minibatch, self.absorbing = int(epochs), int(minibatch), bool(absorbing)
+
+    def step(self, policy_obs: torch.Tensor, policy_actions: torch.Tensor,
+             policy_terminated: torch.Tensor | None, eta: float) -> dict[str, float]:
+        """Step D on the policy batch ``policy_obs (N, D)``, ``policy_actions (N, A)``
+        (``policy_terminated (N,)`` bool with ``absorbing``); returns ``disc/*`` stats."""
+        n = len(policy_obs)
+        size = min(self.minibatch, n)
+        expert, negative, gen = self.expert, self.negative, self.generator
+        for _ in range(self.epochs):
+            order = torch.randperm(n, generator=gen)
+            for start in range(0, n - size + 1, size):
+                idx = order[start : start + size]
+                e_idx = torch.randint(len(expert.obs), (size,), generator=gen)
+                logits_p = self.disc(policy_obs[idx], policy_actions[idx])
+                logits_e = self.disc(expert.obs[e_idx], expert.actions[e_idx])
+                if self.absorbing:
+                    logits_p = self._with_absorbing(logits_p, policy_terminated[idx])
+                    logits_e = self._with_absorbing(logits_e, expert.terminated[e_idx])
+                logits_n = None
+                if negative is not None:  # eq. 16: a negative minibatch of the same size
+                    n_idx = torch.randint(len(negative.obs), (size,), generator=gen)
+                    logits_n = self.disc(negative.obs[n_idx], negative.actions[n_idx])
+                    if self.absorbing:
+                        logits_n = self._with_absorbing(logits_n, negative.terminated[n_idx])
+                loss = self.loss(logits_p, logits_e, logits_n, eta)
+                self.optimizer.zero_grad()
+                loss.backward()
+                self.optimizer.step()
+        with torch.no_grad():
+            e_idx = torch.randint(len(expert.obs), (min(n, 4096),), generator=gen)
+            return discriminator_stats(
+                self.disc(policy_obs, policy_actions), self.disc(expert.obs[e_idx], expert.actions[e_idx])
+            )
+
+    def _with_absorbing(self, logits: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """``logits (M,)`` plus one absorbing-state logit per terminated transition."""
+        return torch.cat([logits, self.disc.absorbing_logits(int(terminated.sum()))])
