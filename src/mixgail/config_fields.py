@@ -89,3 +89,15 @@ def check_number(option: str, value: object, kind: type, low: float, inclusive: 
         raise MixgailError(f"{option} must be in {'[' if inclusive else '('}{low:g}, {high:g}], got {value!r}")
     if below:
         raise MixgailError(f"{option} must be {'>=' if inclusive else '>'} {low:g}, got {value!r}")
+
+
+def check_widths(option: str, value: object) -> tuple[int, ...]:
+    """Hidden-layer widths as a tuple of ints >= 1 (a list from JSON is fine); else a one-line
+    :class:`MixgailError` naming ``option``."""
+    try:
+        widths = tuple(int(h) for h in value)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        widths = None
+    if widths is None or any(w < 1 for w in widths):
+        raise MixgailError(f"{option} must be layer widths (integers >= 1, e.g. 64,64), got {value!r}")
+    return widths

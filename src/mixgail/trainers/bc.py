@@ -37,7 +37,7 @@ from mixgail.algos.bc import (
     minibatches,
     prepare_bc_data,
 )
-from mixgail.config_fields import OPTION, option_name
+from mixgail.config_fields import OPTION, check_number, check_widths, option_name
 from mixgail.data.demonstrations import Demonstrations, load_demonstrations
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
@@ -110,19 +110,14 @@ class BCConfig:
 
     def validate(self) -> None:
         """Raise :class:`MixgailError` (one line, naming the option) for an invalid value."""
-        if self.steps <= 0:
-            raise MixgailError(f"{_option('steps')} must be > 0, got {self.steps}")
-        for name in ("batch_size", "eval_every", "eval_episodes", "torch_threads"):
-            if int(getattr(self, name)) < 1:
-                raise MixgailError(f"{_option(name)} must be >= 1, got {getattr(self, name)}")
-        if any(h < 1 for h in self.policy_hidden):
-            raise MixgailError(f"{_option('policy_hidden')} must be layer widths >= 1, got {self.policy_hidden}")
-        if not (math.isfinite(self.lr) and self.lr > 0):
-            raise MixgailError(f"{_option('lr')} must be > 0, got {self.lr}")
-        if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
-            raise MixgailError(f"{_option('ent_coef')} must be >= 0, got {self.ent_coef}")
-        if not math.isfinite(self.min_log_std) or not math.isfinite(self.log_std_init):
-            raise MixgailError(f"{_option('min_log_std')} and {_option('log_std_init')} must be finite")
+        for name, kind, low, inclusive in (
+            ("steps", int, 0, False), ("batch_size", int, 1, True), ("eval_every", int, 1, True),
+            ("eval_episodes", int, 1, True), ("torch_threads", int, 1, True), ("lr", float, 0.0, False),
+            ("ent_coef", float, 0.0, True), ("min_log_std", float, -math.inf, True),
+            ("log_std_init", float, -math.inf, True),
+        ):  # fmt: skip
+            check_number(_option(name), getattr(self, name), kind, low, inclusive)
+        check_widths(_option("policy_hidden"), self.policy_hidden)
         if not isinstance(self.env_kwargs, dict):
             raise MixgailError(f"{_option('env_kwargs')} must be a mapping of keyword arguments, got {self.env_kwargs!r}")
 

@@ -21,7 +21,7 @@ from typing import Any
 from mixgail.algos.eta import validate_eta
 from mixgail.algos.ppo import PPOConfig
 from mixgail.algos.trpo import TRPOConfig
-from mixgail.config_fields import OPTION, check_number, option_name
+from mixgail.config_fields import OPTION, check_number, check_widths, option_name
 from mixgail.errors import MixgailError
 from mixgail.rewards.constraint import FORMS as COR_FORMS
 from mixgail.rewards.constraint import METHODS as COR_METHODS
@@ -350,14 +350,7 @@ def _option(name: str) -> str:
 
 
 def _widths(name: str, value: object) -> tuple[int, ...]:
-    """Hidden-layer widths as a tuple of ints >= 1 (a list from JSON is fine)."""
-    try:
-        widths = tuple(int(h) for h in value)  # type: ignore[attr-defined]
-    except (TypeError, ValueError):
-        widths = None
-    if widths is None or any(w < 1 for w in widths):
-        raise MixgailError(f"{_option(name)} must be layer widths (integers >= 1, e.g. 64,64), got {value!r}")
-    return widths
+    return check_widths(_option(name), value)
 
 
 def _check_choice(name: str, value: object, known: Iterable[str]) -> None:

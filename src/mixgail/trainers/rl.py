@@ -128,24 +128,16 @@ class ExpertConfig:
         is written)."""
         if self.algo not in ALGOS:
             raise MixgailError(f"unknown {_option('algo')} {self.algo!r}; choose ppo or trpo")
-        if self.steps <= 0:
-            raise MixgailError(f"{_option('steps')} must be > 0, got {self.steps}")
-        for name in ("num_envs", "rollout_steps", "eval_episodes", "torch_threads",
-                     "critic_minibatch"):
-            if getattr(self, name) < 1:
-                raise MixgailError(f"{_option(name)} must be >= 1, got {getattr(self, name)}")
-        for name in ("eval_every", "checkpoint_every", "critic_epochs"):
-            if getattr(self, name) < 0:
-                raise MixgailError(f"{_option(name)} must be >= 0, got {getattr(self, name)}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise MixgailError(f"{_option('gamma')} must be in (0, 1], got {self.gamma}")
-        if not 0.0 <= self.lam <= 1.0:
-            raise MixgailError(f"{_option('lam')} must be in [0, 1], got {self.lam}")
-        if any(h < 1 for h in self.hidden):
-            raise MixgailError(f"{_option('hidden')} must be layer widths >= 1, got {self.hidden}")
-        for name in ("lr", "critic_lr", "reward_scale"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                raise MixgailError(f"{_option(name)} must be > 0, got {getattr(self, name)}")
+        for name, kind, low, inclusive, high in (
+            ("steps", int, 0, False, None), ("num_envs", int, 1, True, None), ("rollout_steps", int, 1, True, None),
+            ("eval_episodes", int, 1, True, None), ("torch_threads", int, 1, True, None),
+            ("critic_minibatch", int, 1, True, None), ("eval_every", int, 0, True, None),
+            ("checkpoint_every", int, 0, True, None), ("critic_epochs", int, 0, True, None),
+            ("gamma", float, 0.0, False, 1.0), ("lam", float, 0.0, True, 1.0), ("lr", float, 0.0, False, None),
+            ("critic_lr", float, 0.0, False, None), ("reward_scale", float, 0.0, False, None),
+        ):  # fmt: skip
+            config_fields.check_number(_option(name), getattr(self, name), kind, low, inclusive, high)
+        config_fields.check_widths(_option("hidden"), self.hidden)
         self._validate_steps()
         activation_by_name(self.activation)
         resolve_env_id(self.env)
