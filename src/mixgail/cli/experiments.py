@@ -11,20 +11,35 @@ from mixgail.cli.console import quiet_option
 from mixgail.experiments.settings import SET_BY_EXPERIMENT, parse_grid, parse_settings  # noqa: F401  (importable from here)
 
 
+def _demo_quick_help() -> str:
+    from mixgail.experiments.demo import MEASURED_S as measured
+
+    return (f"A smaller run that shows the pipeline, not the comparison ({measured['quick']} s instead of "
+            f"{measured['default']} s on a 2-core machine); written under OUT/quick.")
+
+
+def _demo_env_help() -> str:
+    from mixgail.experiments.demo import DEFAULT_ENV, DEMOS
+
+    return f"The env of the demo: {' | '.join(DEMOS)} (default {DEFAULT_ENV}); another env writes under OUT/<env>."
+
+
 @app.command()
 def demo(
-    quick: bool = typer.Option(False, "--quick", help="A smaller run (33 s instead of 89 s on a 2-core machine)."),
+    quick: bool = typer.Option(False, "--quick", help=_demo_quick_help()),
     out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory (reused: finished parts are skipped)."),
+    env: str = typer.Option("", "--env", help=_demo_env_help(), show_default=False),
     workers: int = typer.Option(0, "--workers", help="Parallel runs (default: one per core)."),
     quiet: bool = quiet_option(),
 ) -> None:
-    """The main job on RCCar-v0: scripted expert -> expert and negative datasets -> GAIL vs
-    MixGAIL with BC pretraining over several seeds -> Table III, learning curves, drive GIFs."""
-    from mixgail.experiments.demo import run_demo
+    """The main job: expert and negative demonstrations -> GAIL vs MixGAIL over several seeds ->
+    table with CIs, learning curves, the drives as GIFs; on the built-in Racing-v0 by default."""
+    from mixgail.experiments.demo import DEFAULT_ENV, demo_for, run_demo
     from mixgail.outputs import claim_output
 
+    env = demo_for(env or DEFAULT_ENV).env  # an unknown env: a one-line error before anything is written
     with claim_output(out, "directory"):  # reused, but never a file or a path under one
-        run_demo(out, quick=quick, workers=workers or None, show_progress=not quiet)
+        run_demo(out, quick=quick, workers=workers or None, show_progress=not quiet, env=env)
 
 
 # Options shared by `experiment` and `tune` (one sweep each).

@@ -56,10 +56,11 @@ def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, polic
 
 
 def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict | None = None,
-                  progress: bool = False) -> str:
+                  progress: bool = False, steps: int | None = None) -> str:
     """``scripted`` for an env whose profile names a scripted driver (the built-in envs);
     otherwise the best policy of a PPO expert trained once into ``data_dir/expert_ppo``
-    (reused, and resumed if it was interrupted)."""
+    (reused, and resumed if it was interrupted) for ``steps`` env steps (None: the env
+    profile's ``expert_train_steps``)."""
     from mixgail.trainers.rl import ExpertConfig, train_expert
 
     profile = env_profile(env)
@@ -69,7 +70,7 @@ def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict |
     best = run / "policy_best.pt"
     if (run / "policy.pt").exists() and best.exists():
         return str(best)
-    steps = profile.expert_train_steps or GENERIC_EXPERT_TRAIN_STEPS
+    steps = steps or profile.expert_train_steps or GENERIC_EXPERT_TRAIN_STEPS
     log(f"training a PPO expert on {env} for {steps:,} steps (it makes the expert demonstrations)")
     config = ExpertConfig.for_env(env, algo="ppo", steps=steps, seed=1000, env_kwargs=dict(env_kwargs or {}))
     with console_progress(steps, "PPO expert", not progress) as bar:

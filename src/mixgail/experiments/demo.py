@@ -1,55 +1,142 @@
-"""`mixgail demo`: the paper's RC car experiment (Table III, Figures 4-6) on RCCar-v0.
+"""`mixgail demo`: the main job, experiments end to end, sized for 2 cores.
 
-scripted expert -> 4,510 / 2,255 expert pairs; an under-trained PPO policy's crashing drives
--> 2,255 negative pairs; GAIL and MixGAIL (exponential eta decay), both pretrained with BC,
-several seeds in parallel -> a Table III-style comparison (printed and in table.md), the
-learning curves (curves.png, like Figure 6) and a GIF of each method's final drive (like
-Figures 4-5).
+Expert demonstrations -> an under-trained PPO policy's failures as negative
+demonstrations -> GAIL and MixGAIL over several seeds in parallel -> a table (hitting times,
+IQM, probability of improvement with CIs; printed and in table.md), the learning curves
+(curves.png) and, on the built-in driving sims, a GIF of each method's final drive.
+
+``mixgail demo`` runs the demo of ``DEFAULT_ENV``, the evidence matrix on the built-in
+Racing-v0 (GAIL vs MixGAIL with the defaults vs MixGAIL with the paper's settings); ``--env``
+runs another env's demo instead: the paper's RC-car Table III on RCCar-v0 (where both methods
+reach the expert at once) or GAIL vs MixGAIL on Pendulum-v1. Why Racing-v0, with the
+measurements: docs/results/demo/README.md.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from mixgail.experiments.presets import make_preset
+from mixgail.errors import MixgailError
+from mixgail.experiments.presets import Preset, make_preset, select_methods
 from mixgail.experiments.report import render_markdown
 from mixgail.experiments.runner import run_experiment
 
-ENV = "mixgail/RCCar-v0"
 
-SETTINGS = {
-    # seeds, env steps per run
-    "default": {"seeds": 4, "steps": 100_000},
-    "quick": {"seeds": 2, "steps": 40_960},
+@dataclass(frozen=True)
+class DemoSize:
+    """How big one mode of a demo is."""
+
+    seeds: int
+    steps: int
+    """Env steps per run."""
+    expert_train_steps: int | None = None
+    """The PPO expert's budget on an env without a scripted driver (None: the env profile's)."""
+
+
+@dataclass(frozen=True)
+class Demo:
+    """The demo of one env: a preset (restricted to some of its methods) at two sizes."""
+
+    env: str
+    preset: str
+    methods: tuple[str, ...] | None
+    """Labels of the preset's methods to run (None: all of them)."""
+    default: DemoSize
+    quick: DemoSize
+    shows: str
+    """One line: what the demo shows at its default size (printed at the end)."""
+
+    def make_preset(self, quick: bool) -> Preset:
+        size = self.quick if quick else self.default
+        preset = make_preset(self.preset, self.env, size.steps)
+        if self.methods is not None:
+            preset = select_methods(preset, self.methods)
+        return replace(preset, expert_train_steps=size.expert_train_steps)
+
+
+DEMOS = {
+    demo.env: demo
+    for demo in (
+        Demo(
+            env="mixgail/RCCar-v0", preset="table3", methods=None,
+            default=DemoSize(seeds=4, steps=100_000), quick=DemoSize(seeds=2, steps=40_960),
+            shows="the paper's RC-car Table III: both methods drive the circuit at the first evaluations "
+                  "after BC, a tie (docs/results/README.md)",
+        ),
+        Demo(
+            env="mixgail/Racing-v0", preset="matrix", methods=None,
+            default=DemoSize(seeds=10, steps=300_000), quick=DemoSize(seeds=2, steps=20_480),
+            shows="GAIL vs MixGAIL with the library's defaults (centred CoR) vs MixGAIL with the paper's "
+                  "settings on the built-in TORCS-like Racing-v0, in the first 300k env steps "
+                  "(docs/results/demo/README.md)",
+        ),
+        Demo(
+            env="Pendulum-v1", preset="matrix", methods=("GAIL", "MixGAIL"),
+            # A 51,200-step PPO expert: the preset's 300k-step expert scored its best there
+            # (docs/results/demo/README.md), and the demo saves the other 250k steps.
+            default=DemoSize(seeds=10, steps=150_000, expert_train_steps=51_200),
+            quick=DemoSize(seeds=2, steps=20_480, expert_train_steps=51_200),
+            shows="GAIL vs MixGAIL, both with the library's defaults, on Pendulum-v1, where the "
+                  "under-trained policy's failed swing-ups are the negatives (docs/results/demo/README.md)",
+        ),
+    )
 }
-"""Sized to finish in a few minutes on 2 cores (see MEASURED_S)."""
+DEFAULT_ENV = "mixgail/Racing-v0"
+"""The env of ``mixgail demo`` (the main job: a built-in simulator)."""
 
-MEASURED_S = {"default": 89, "quick": 33}
-"""Wall time of ``mixgail demo`` (and ``--quick``) measured on the project's 2-core machine; the
-README and ``mixgail demo --help`` state the same figures (tests/experiments/test_demo.py)."""
+MEASURED_S = {"default": 483, "quick": 70}
+"""Wall time of ``mixgail demo`` and ``mixgail demo --quick`` on the project's 2-core machine; the README and ``mixgail demo --help`` state the same figures
+(tests/experiments/test_demo.py)."""
 
 
-def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, show_progress: bool = True) -> Path:
-    """Run the demo into ``out``; returns the path of table.md (``show_progress``: bars on stderr)."""
+def demo_for(env: str) -> Demo:
+    """The demo of ``env``; a one-line MixgailError for an env that has none."""
+    if env not in DEMOS:
+        raise MixgailError(f"no demo for {env!r}; demos: {', '.join(DEMOS)}")
+    return DEMOS[env]
+
+
+def demo_out(out: str | Path, env: str, quick: bool) -> Path:
+    """Where a demo writes: ``out`` for the default env's, ``out/<env>`` for another env's, and
+    ``quick/`` under either for --quick, so that sizes and envs never meet in one experiment."""
+    out = Path(out)
+    if env != DEFAULT_ENV:
+        out = out / env.replace("/", "-")
+    return out / "quick" if quick else out
+
+
+def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, show_progress: bool = True,
+             env: str = DEFAULT_ENV) -> Path:
+    """Run the demo of ``env`` into :func:`demo_out` of ``out``; returns the path of its table.md
+    (``show_progress``: bars on stderr)."""
     from mixgail.drive import record_policy_gif
+    from mixgail.envs.profiles import env_profile
     from mixgail.nets.policy import Policy
 
     started = time.perf_counter()
-    out = Path(out)
-    settings = SETTINGS["quick" if quick else "default"]
-    preset = make_preset("table3", ENV, settings["steps"])
-    report, _ = run_experiment(preset, settings["seeds"], out, workers=workers, show_progress=show_progress)
+    demo = demo_for(env)
+    out = demo_out(out, env, quick)
+    size = demo.quick if quick else demo.default
+    preset = demo.make_preset(quick)
+    report, _ = run_experiment(preset, size.seeds, out, workers=workers, show_progress=show_progress)
     print()
     print(render_markdown(report))
-    for method in preset.methods:
-        policy_path = out / method.slug / "seed_0" / "policy.pt"
-        if policy_path.exists():
-            gif = out / f"drive_{method.slug}.gif"
-            record_policy_gif(ENV, Policy.load(policy_path, env_id=ENV), gif, seed=0)
-            print(f"wrote {gif} (final drive of {method.label}, seed 0)")
+    if env_profile(demo.env).scripted_driver is not None:  # the built-in sims draw their drives
+        for method in preset.methods:
+            policy_path = out / method.slug / "seed_0" / "policy.pt"
+            if policy_path.exists():
+                gif = out / f"drive_{method.slug}.gif"
+                record_policy_gif(demo.env, Policy.load(policy_path, env_id=demo.env), gif, seed=0)
+                print(f"wrote {gif} (final drive of {method.label}, seed 0)")
     print(f"wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'curves.png'}")
-    name = "quick" if quick else "default"
-    print(f"demo finished in {time.perf_counter() - started:.0f} s "
-          f"({MEASURED_S[name]} s measured on the project's 2-core machine)")
+    if quick:
+        print(f"--quick is sized to show the pipeline ({size.seeds} seeds x {size.steps:,} env steps), "
+              f"not to compare the methods; without --quick: {demo.shows}")
+    else:
+        print(f"what this compares: {demo.shows}")
+    mode = "quick" if quick else "default"
+    print(f"demo finished in {time.perf_counter() - started:.0f} s"
+          + (f" ({MEASURED_S[mode]} s measured on the project's 2-core machine)" if env == DEFAULT_ENV else ""))
     return out / "table.md"

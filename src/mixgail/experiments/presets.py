@@ -93,6 +93,9 @@ class Preset:
     steps: int
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Env constructor arguments shared by the data and every run."""
+    expert_train_steps: int | None = None
+    """The PPO expert's budget on an env without a scripted driver (None: the env profile's,
+    ``EXPERT_TRAIN_STEPS``)."""
 
 
 PRESETS = ("table1", "table2", "table3", "matrix")

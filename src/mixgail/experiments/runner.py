@@ -37,7 +37,8 @@ def prepare_data(
     data_dir = out / "data"
     data_dir.mkdir(parents=True, exist_ok=True)
     paths: dict[tuple[str, int], Path] = {}
-    source = expert_source(preset.env, data_dir, log=log, env_kwargs=preset.env_kwargs, progress=progress)
+    source = expert_source(preset.env, data_dir, log=log, env_kwargs=preset.env_kwargs, progress=progress,
+                           steps=preset.expert_train_steps)
     for method in preset.methods:
         key = ("expert", method.expert_pairs)
         if key not in paths:
