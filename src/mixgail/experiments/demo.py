@@ -86,7 +86,7 @@ DEMOS = {
 DEFAULT_ENV = "mixgail/Racing-v0"
 """The env of ``mixgail demo`` (the main job: a built-in simulator)."""
 
-MEASURED_S = {"default": 483, "quick": 70}
+MEASURED_S = {"default": 444, "quick": 70}
 """Wall time of ``mixgail demo`` and ``mixgail demo --quick`` on the project's 2-core machine; the README and ``mixgail demo --help`` state the same figures
 (tests/experiments/test_demo.py)."""
 
