@@ -10,7 +10,7 @@ import pytest
 from mixgail.cli import main
 from mixgail.envs.profiles import env_profile
 from mixgail.errors import MixgailError
-from mixgail.experiments.demo import DEFAULT_ENV, DEMOS, MEASURED_S, demo_for, demo_out
+from mixgail.experiments.demo import DEFAULT_ENV, DEMOS, MEASURED_LOAD, MEASURED_S, demo_for, demo_out
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -22,7 +22,7 @@ def test_readme_and_help_state_the_measured_demo_times(capsys) -> None:
     assert f"`mixgail demo --quick`: {quick} s" in readme
     assert main(["demo", "--help"]) == 0
     help_text = " ".join(capsys.readouterr().out.split())
-    assert f"{quick} s instead of {default} s" in help_text
+    assert f"{quick} s instead of {default} s" in help_text and MEASURED_LOAD in help_text
     assert "minutes" not in help_text
 
 

@@ -12,10 +12,10 @@ from mixgail.experiments.settings import SET_BY_EXPERIMENT, parse_grid, parse_se
 
 
 def _demo_quick_help() -> str:
-    from mixgail.experiments.demo import MEASURED_S as measured
+    from mixgail.experiments.demo import MEASURED_LOAD, MEASURED_S as measured
 
     return (f"A smaller run that shows the pipeline, not the comparison ({measured['quick']} s instead of "
-            f"{measured['default']} s on a 2-core machine); written under OUT/quick.")
+            f"{measured['default']} s on a 2-core machine, {MEASURED_LOAD}); written under OUT/quick.")
 
 
 def _demo_env_help() -> str:

@@ -87,7 +87,8 @@ DEFAULT_ENV = "mixgail/Racing-v0"
 """The env of ``mixgail demo`` (the main job: a built-in simulator)."""
 
 MEASURED_S = {"default": 444, "quick": 70}
-"""Wall time of ``mixgail demo`` and ``mixgail demo --quick`` on the project's 2-core machine; the README and ``mixgail demo --help`` state the same figures
+MEASURED_LOAD = "load average 1.5-8.4"
+"""Wall time of ``mixgail demo`` and ``mixgail demo --quick`` on the project's 2-core machine (at ``MEASURED_LOAD``); the README and ``mixgail demo --help`` state the same figures
 (tests/experiments/test_demo.py)."""
 
 
@@ -138,5 +139,5 @@ def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, s
         print(f"what this compares: {demo.shows}")
     mode = "quick" if quick else "default"
     print(f"demo finished in {time.perf_counter() - started:.0f} s"
-          + (f" ({MEASURED_S[mode]} s measured on the project's 2-core machine)" if env == DEFAULT_ENV else ""))
+          + (f" ({MEASURED_S[mode]} s measured on the project's 2-core machine, {MEASURED_LOAD})" if env == DEFAULT_ENV else ""))
     return out / "table.md"
