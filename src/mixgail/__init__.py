@@ -8,17 +8,18 @@ from __future__ import annotations
 
 from mixgail.envs import register_envs as _register_envs
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import ConstraintReward, constraint_reward
 
 __version__ = "0.1.0"
 
 _register_envs()
 
 
-
 def __getattr__(name: str):
-    # The trainers pull in torch-heavy modules; import them on first use.
+    # torch and numba take seconds to import; everything that needs them comes on first use,
+    # so that `import mixgail` (and the CLI's --help) stays light.
     lazy = {
+        "ConstraintReward": "mixgail.rewards.constraint",
+        "constraint_reward": "mixgail.rewards.constraint",
         "MixGAIL": "mixgail.trainers.methods",
         "GAIL": "mixgail.trainers.methods",
         "GradientMixGAIL": "mixgail.trainers.methods",
