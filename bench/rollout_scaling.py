@@ -15,6 +15,14 @@ about the same load. Per configuration:
   which run in the learner whatever the workers; and the transport per env step (rollout
   phase minus the slowest worker's own collection).
 
+CPU accounting (Linux /proc), for the runs with workers: the CPU seconds of the worker
+processes and of the simulators (every other process under the bench) over each timed
+iteration, as cores busy during its rollout phase. They run only in the rollout phase; the
+learner waits on them then, except for the transport, which counts as one busy core. One worker
+keeping U cores busy bounds the 2-worker speedup on this machine at ``os.cpu_count() / U``
+(``speedup_bound``): 2 workers cannot use more cores than there are. Only meaningful on a quiet
+machine: under load the processes wait for a core, and U reads low.
+
 The model (stated in the JSON and printed): with W workers of B_w sub-envs each (num_envs =
 W * B_w, T steps), an iteration of S = T * W * B_w env steps takes S / (W * r_w) for the
 rollout (r_w: one worker's own rate) plus S * c in the learner (c: learner + transport time per
@@ -54,6 +62,43 @@ def _load() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
 
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _tree_cpu() -> dict[str, float]:
+    """CPU seconds (user + system) so far of this process ("learner"), the Python processes
+    below it ("workers": the rollout workers, children of a forkserver or of this process) and
+    every other process below it ("sims": TORCS and its helpers)."""
+    me = os.getpid()
+    parent, cpu, python = {}, {}, set()
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                if b"python" in f.read().split(b"\0", 1)[0]:
+                    python.add(int(entry))
+        except OSError:  # the process ended while we looked
+            continue
+        parent[int(entry)] = int(fields[1])  # field 4, ppid (fields counted after the comm)
+        cpu[int(entry)] = (int(fields[11]) + int(fields[12])) / _TICK  # fields 14-15, utime + stime
+
+    def under_me(pid: int) -> bool:
+        while pid > 1:
+            pid = parent.get(pid, 0)
+            if pid == me:
+                return True
+        return False
+
+    out = {"learner": cpu.get(me, 0.0), "workers": 0.0, "sims": 0.0}
+    for pid, seconds in cpu.items():
+        if pid != me and under_me(pid):
+            out["workers" if pid in python else "sims"] += seconds
+    return out
+
+
 def _trainers(env: str, expert, negative) -> dict[int, AdversarialTrainer]:
     preset = DEFAULT_TRAIN[env]
     out = {}
@@ -66,6 +111,19 @@ def _trainers(env: str, expert, negative) -> dict[int, AdversarialTrainer]:
     return out
 
 
+def _rollout_cores(cpu: dict[str, float], t: dict[str, float]) -> dict[str, float] | None:
+    """Cores busy during the rollout phase of a run with workers (see the module docstring);
+    None without workers, where the learner's stepping and its own phases share one process."""
+    if t["workers"] == t["rollout"]:  # no workers: time/workers_s is the rollout itself
+        return None
+    # The learner waits on the workers except in the transport (weights out, batches in and
+    # concatenated), which counts as one busy core.
+    parts = {"learner": t["rollout"] - t["workers"], "workers": cpu["workers"], "sims": cpu["sims"]}
+    out = {k: round(v / t["rollout"], 3) for k, v in parts.items()}
+    out["total"] = round(sum(parts.values()) / t["rollout"], 3)
+    return out
+
+
 def measure(env: str, rounds: int, warmup: int) -> dict:
     print(f"{env}: collecting {EXPERT_PAIRS:,} expert and {NEGATIVE_PAIRS:,} negative pairs", flush=True)
     expert = collect(env, "scripted", EXPERT_PAIRS, "expert", seed=0, num_envs=4)
@@ -74,15 +132,20 @@ def measure(env: str, rounds: int, warmup: int) -> dict:
     trainers = _trainers(env, expert, negative)
     steps_per_iteration = trainers[0].config.iteration_steps
     totals = {w: {"wall": 0.0, "rollout": 0.0, "workers": 0.0, "learner": 0.0} for w in WORKERS}
+    cpu_totals = {w: {"learner": 0.0, "workers": 0.0, "sims": 0.0} for w in WORKERS}
     load_before = _load()
     try:
         for round_ in range(warmup + rounds):
             for w, trainer in trainers.items():
+                cpu_before = _tree_cpu()
                 started = time.perf_counter()
                 stats = trainer.iterate()
                 wall = time.perf_counter() - started
+                cpu_after = _tree_cpu()
                 if round_ < warmup:  # numba, torch and TORCS first calls
                     continue
+                for part in cpu_totals[w]:
+                    cpu_totals[w][part] += cpu_after[part] - cpu_before[part]
                 t = totals[w]
                 t["wall"] += wall
                 t["rollout"] += stats["time/rollout_s"]
@@ -101,8 +164,10 @@ def measure(env: str, rounds: int, warmup: int) -> dict:
             "worker_env_steps_per_s": round(steps / t["workers"]) if w else None,
             "learner_us_per_env_step": round(1e6 * t["learner"] / steps, 2),
             "transport_us_per_env_step": round(1e6 * (t["rollout"] - t["workers"]) / steps, 2) if w else None,
+            "rollout_cores": _rollout_cores(cpu_totals[w], t),
         }
     one, two = per[1], per[2]
+    cores = os.cpu_count() or 1
     # The model's parameters: one worker's own rate with a worker's share of the envs (the
     # 1-worker run holds them all), and the learner's serial cost per env step with the
     # transport of the 2-worker run.
@@ -125,6 +190,7 @@ def measure(env: str, rounds: int, warmup: int) -> dict:
         "workers_1": one,
         "workers_2": two,
         "speedup": round(two["rollout_env_steps_per_s"] / one["rollout_env_steps_per_s"], 3),
+        "speedup_bound": round(min(2.0, cores / one["rollout_cores"]["total"]), 3),
         "training_speedup": round(two["training_env_steps_per_s"] / one["training_env_steps_per_s"], 3),
         "model": {
             "worker_env_steps_per_s": r_w,
@@ -178,7 +244,12 @@ def main() -> None:
                   + (f", transport {p['transport_us_per_env_step']:.1f} us/step" if p["transport_us_per_env_step"]
                      is not None else ""))
         m = r["model"]
-        print(f"  speedup 2 vs 1 worker: rollout {r['speedup']:.2f}x, training {r['training_speedup']:.2f}x")
+        for key, label in (("workers_1", "1 worker"), ("workers_2", "2 workers")):
+            c = r[key]["rollout_cores"]
+            print(f"  {label:9s} cores busy in the rollout: {c['total']:.2f} (learner {c['learner']:.2f}, "
+                  f"workers {c['workers']:.2f}, simulators {c['sims']:.2f})")
+        print(f"  speedup 2 vs 1 worker: rollout {r['speedup']:.2f}x, training {r['training_speedup']:.2f}x; "
+              f"bound on {os.cpu_count()} cores from the 1-worker rollout's cores: {r['speedup_bound']:.2f}x")
         print(f"  model: saturates at {m['saturation_env_steps_per_s']:,} env steps/s (learner-bound), half of it "
               f"at {m['half_saturation_workers']} workers; {CORES} cores: {m[f'env_steps_per_s_at_{CORES}_cores']:,} "
               f"env steps/s, learner {100 * m[f'learner_share_at_{CORES}_cores']:.0f}% of the time")
