@@ -169,6 +169,10 @@ def test_imports_are_acyclic_counting_function_level_ones() -> None:
 
 MOVED = [
     # (old module, name, new module)
+    ("mixgail.algos.bc", "DEFAULT_ENT_COEF", "mixgail.algos.configs"),
+    ("mixgail.algos.bc", "DEFAULT_MIN_LOG_STD", "mixgail.algos.configs"),
+    ("mixgail.algos.ppo", "PPOConfig", "mixgail.algos.configs"),
+    ("mixgail.algos.trpo", "TRPOConfig", "mixgail.algos.configs"),
     ("mixgail.envs.render", "DriveRecord", "mixgail.drive"),
     ("mixgail.envs.render", "drive_title", "mixgail.drive"),
     ("mixgail.envs.render", "record_drive", "mixgail.drive"),
@@ -183,6 +187,11 @@ MOVED = [
     ("mixgail.rewards.constraint", "fused_twice_power", "mixgail.rewards.cor_exact"),
     ("mixgail.rewards.constraint", "FUSED_MAX_TWICE_POWER", "mixgail.rewards.cor_exact"),
     ("mixgail.rewards.constraint", "FusedLayout", "mixgail.rewards.cor_exact"),
+    ("mixgail.rewards.gail", "REWARD_FORMS", "mixgail.rewards.forms"),
+    ("mixgail.trainers.bc", "BCConfig", "mixgail.trainers.bc_config"),
+    ("mixgail.trainers.rl", "ALGOS", "mixgail.trainers.rl_config"),
+    ("mixgail.trainers.rl", "EXPERT_PRESETS", "mixgail.trainers.rl_config"),
+    ("mixgail.trainers.rl", "ExpertConfig", "mixgail.trainers.rl_config"),
 ]
 
 
@@ -193,3 +202,9 @@ def test_moved_names_still_import_from_their_old_modules(old: str, name: str, ne
     assert getattr(importlib.import_module(old), name) is getattr(importlib.import_module(new), name)
     with pytest.raises(AttributeError, match="no attribute"):
         getattr(importlib.import_module(old), "no_such_name")
+
+
+def test_cor_names_moved_under_their_config_names() -> None:
+    """``constraint.FORMS`` / ``METHODS`` are the very tuples the config checks against."""
+    constraint, forms = (importlib.import_module(f"mixgail.rewards.{m}") for m in ("constraint", "forms"))
+    assert constraint.FORMS is forms.COR_FORMS and constraint.METHODS is forms.COR_METHODS

@@ -1,7 +1,7 @@
 """What a config dataclass declares about each of its fields, read once for every user.
 
 A setting is declared once: a field of a config dataclass (:class:`~mixgail.trainers.config.AdversarialConfig`,
-:class:`~mixgail.trainers.bc.BCConfig`, :class:`~mixgail.trainers.rl.ExpertConfig`) with its
+:class:`~mixgail.trainers.bc_config.BCConfig`, :class:`~mixgail.trainers.rl_config.ExpertConfig`) with its
 docstring, the string literal right under it. From that declaration come
 
 - :func:`field_docs`: the docstrings (``--help`` shows them; read from the class's source with

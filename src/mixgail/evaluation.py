@@ -13,16 +13,21 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
-from mixgail.data.rollout import Driver, RolloutState, collect_rollout
 from mixgail.envs.make import EnvSource, check_env_source, make_vec_env, resolve_env_id
 from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
-from mixgail.nets.policy import Policy
+
+# The rollout and the policy import torch, which takes seconds; run_episodes imports the
+# rollout when it runs, so that the configs that read EVAL_SEED (ExpertConfig) and with them
+# the CLI's --help stay free of it.
+if TYPE_CHECKING:
+    from mixgail.data.rollout import Driver
+    from mixgail.nets.policy import Policy
 
 EVAL_SEED = 1_000_000
 """First evaluation reset seed; far above the training seeds (0..), the data-collection seeds
@@ -89,6 +94,8 @@ def run_episodes(
         final-step info (e.g. ``progress``, ``crashed``), ``<key>_mean``; ``crash_rate`` when
         ``crashed`` is reported.
     """
+    from mixgail.data.rollout import RolloutState, collect_rollout
+
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise MixgailError("evaluation needs at least one episode")

@@ -25,15 +25,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from mixgail.algos.configs import DEFAULT_ENT_COEF, DEFAULT_MIN_LOG_STD  # re-exported: defined here first
 from mixgail.data.demonstrations import Demonstrations
 from mixgail.errors import MixgailError
 from mixgail.nets.actor import GaussianActor
 from mixgail.nets.policy import Policy
-
-DEFAULT_ENT_COEF = 1e-3
-"""Weight of the entropy bonus in the BC loss."""
-DEFAULT_MIN_LOG_STD = -2.0
-"""Floor on the actor's log-std after each BC step (std >= 0.135 in actor space)."""
 
 
 def bc_loss(

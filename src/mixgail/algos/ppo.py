@@ -11,34 +11,11 @@ from dataclasses import dataclass
 
 import torch
 
+from mixgail.algos.configs import PPOConfig  # re-exported: defined here first
 from mixgail.algos.critic_fit import explained_variance
 from mixgail.errors import MixgailError
 from mixgail.nets.actor import GaussianActor
 from mixgail.nets.critic import MultiHeadCritic
-
-
-@dataclass(frozen=True)
-class PPOConfig:
-    """PPO hyperparameters."""
-
-    clip_range: float = 0.2
-    """Clip the probability ratio to [1 - clip_range, 1 + clip_range]."""
-    epochs: int = 10
-    """Passes over the batch per update."""
-    minibatch_size: int = 256
-    """Rows per gradient step."""
-    target_kl: float | None = 0.05
-    """Stop the update early once the approximate KL of a minibatch exceeds this (None: never)."""
-    value_coef: float = 0.5
-    """Weight of the value loss (summed over critic heads)."""
-    value_clip: float | None = None
-    """Clip the value change to +-value_clip around the old values (None: no clipping)."""
-    entropy_coef: float = 0.0
-    """Entropy bonus weight."""
-    max_grad_norm: float = 0.5
-    """Clip the global gradient norm of each step."""
-    normalize_advantages: bool = True
-    """Standardise advantages per minibatch."""
 
 
 @dataclass

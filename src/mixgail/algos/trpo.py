@@ -16,36 +16,13 @@ Only the actor's parameters move, selected by module (``actor.parameters()``).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 from torch.nn.utils import parameters_to_vector
 
+from mixgail.algos.configs import TRPOConfig  # re-exported: defined here first
 from mixgail.nets.actor import GaussianActor
-
-
-@dataclass(frozen=True)
-class TRPOConfig:
-    """TRPO hyperparameters."""
-
-    max_kl: float = 0.01
-    """KL trust-region bound delta: mean KL(pi_old || pi_new) over the batch."""
-    damping: float = 0.1
-    """Added to the Fisher-vector product (F + damping * I) for a well-conditioned CG."""
-    cg_iters: int = 10
-    """Conjugate-gradient iterations."""
-    backtrack_iters: int = 10
-    """Line-search trials (the full step, then shrunk by backtrack_coef each time)."""
-    backtrack_coef: float = 0.8
-    """Step shrink factor per line-search trial."""
-    entropy_coef: float = 0.0
-    """Entropy bonus lambda in the surrogate (lambda * H(pi))."""
-    fisher_fraction: float = 1.0
-    """Fraction of the batch (every k-th row) used for Fisher-vector products; the gradient
-    and the line search always use the full batch."""
-    normalize_advantages: bool = True
-    """Standardise advantages over the batch before the step."""
 
 
 def _assign(params: list[nn.Parameter], flat: torch.Tensor) -> None:

@@ -16,7 +16,7 @@ from mixgail.cli.console import console_progress, nothing_to_do, quiet_option, r
 from mixgail.cli.options import config_command, config_options, settings_dict
 from mixgail.errors import MixgailError
 from mixgail.outputs import claim_output
-from mixgail.trainers.rl import ExpertConfig
+from mixgail.trainers.rl_config import ExpertConfig  # not trainers.rl: torch (seconds) only when training
 
 
 def _preset_fields() -> frozenset[str]:

@@ -25,7 +25,7 @@ from mixgail.config_fields import option_name
 from mixgail.errors import MixgailError
 from mixgail.locking import OutputLock
 from mixgail.outputs import claim_output
-from mixgail.trainers.bc import BCConfig
+from mixgail.trainers.bc_config import BCConfig  # not trainers.bc: torch (seconds) only when training
 from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.factories import METHODS
 

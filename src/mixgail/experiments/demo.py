@@ -20,8 +20,9 @@ from pathlib import Path
 
 from mixgail.errors import MixgailError
 from mixgail.experiments.presets import Preset, make_preset, select_methods
-from mixgail.experiments.report import render_markdown
-from mixgail.experiments.runner import run_experiment
+
+# The report and the runner import scipy and torch, which take seconds: run_demo imports them,
+# so that `mixgail demo --help` (which reads DEMOS and MEASURED_S here) stays free of them.
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,8 @@ def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, s
     (``show_progress``: bars on stderr)."""
     from mixgail.drive import record_policy_gif
     from mixgail.envs.profiles import env_profile
+    from mixgail.experiments.report import render_markdown
+    from mixgail.experiments.runner import run_experiment
     from mixgail.nets.policy import Policy
 
     started = time.perf_counter()

@@ -82,9 +82,8 @@ from mixgail.rewards.cor_exact import (  # re-exported: these names were defined
     unrolled_dot_source,
 )
 from mixgail.rewards.cor_knn import ClusterIndex, default_probe
-
-FORMS = ("kernel-ratio", "pairwise", "nearest")
-METHODS = ("exact", "knn", "auto")
+from mixgail.rewards.forms import COR_FORMS as FORMS  # re-exported: FORMS and METHODS were defined here first
+from mixgail.rewards.forms import COR_METHODS as METHODS
 
 DEFAULT_MAX_ERROR = 0.01
 """knn's default budget of max |CoR error| against exact (``max_error``, docs/cor.md)."""

@@ -12,13 +12,7 @@ import torch
 import torch.nn.functional as F
 
 from mixgail.errors import MixgailError
-
-REWARD_FORMS = ("-logD", "log(1-D)", "logit", "env")
-"""Reward forms: ``-logD`` (paper eq. 10, default; always positive, so with crash
-terminations it pays a survival bonus, see docs), ``log(1-D)`` (always negative: pays for
-ending episodes early), ``logit`` (-l = log(1-D) - log D, unbiased in sign), and ``env``:
-the env's true reward in place of D's, a check of the RL machinery that users of GAIL
-libraries are told to make first (never an imitation method: it reads the true reward)."""
+from mixgail.rewards.forms import REWARD_FORMS  # re-exported: defined here first
 
 
 def gail_reward(logits: torch.Tensor, form: str = "-logD") -> torch.Tensor:

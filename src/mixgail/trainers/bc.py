@@ -13,31 +13,22 @@ the true reward every ``eval_every`` gradient steps (and before the first one) w
 - ``tb/``: the same scalars for TensorBoard, at ``step = bc_steps``;
 - ``policy.pt``: the final policy, loadable with ``Policy.load``;
 - ``checkpoint.pt``: the resumable state after the last row (``--resume`` continues from it).
+
+The settings, :class:`BCConfig`, live in :mod:`mixgail.trainers.bc_config` (free of torch, for
+the CLI's ``--help``) and are re-exported here.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from mixgail.algos.bc import (
-    DEFAULT_ENT_COEF,
-    DEFAULT_MIN_LOG_STD,
-    bc_step,
-    evaluate_bc_loss,
-    make_bc_optimizer,
-    minibatches,
-    prepare_bc_data,
-)
-from mixgail.config_fields import OPTION, check_number, check_widths, option_name
+from mixgail.algos.bc import bc_step, evaluate_bc_loss, make_bc_optimizer, minibatches, prepare_bc_data
 from mixgail.data.demonstrations import Demonstrations, load_demonstrations
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
@@ -52,6 +43,7 @@ from mixgail.trainers.driver import (
     StateParts,
     train_or_resume,
 )
+from mixgail.trainers.bc_config import BCConfig  # re-exported: defined here first
 
 CHECKPOINT_FILE = "checkpoint.pt"
 """A BC run's resumable checkpoint, in its run directory."""
@@ -60,76 +52,6 @@ CHECKPOINT_KIND = "bc-run"
 BC_COLUMNS = ["bc_steps", "env_steps", "bc/loss", "bc/nll", "bc/entropy", "bc/mse", "bc/std",
               "eval_return", "scaled_performance"]  # fmt: skip
 """The first columns of a BC run's progress.csv, in order."""
-
-
-def _option(name: str) -> str:
-    """The ``mixgail train`` option of BCConfig field ``name`` (what the error messages name)."""
-    return option_name(BCConfig, name)
-
-
-@dataclass(frozen=True)
-class BCConfig:
-    """Hyperparameters of a behaviour-cloning run (each docstring is the ``mixgail train --algo bc``
-    option's help; a field shared with :class:`~mixgail.trainers.config.AdversarialConfig` keeps
-    its name, option and meaning)."""
-
-    env: str = "mixgail/RCCar-v0"
-    """Gymnasium env id, e.g. RCCar-v0 (the datasets must fit its spaces)."""
-    expert: str = ""
-    """Path of the expert dataset."""
-    steps: int = 10_000
-    """Gradient steps (minibatches); BC takes no env steps to learn."""
-    seed: int = 0
-    """Seed of everything (envs, networks, sampling; sub-env i gets seed + i)."""
-    batch_size: int = 256
-    """Pairs per gradient step."""
-    lr: float = 3e-4
-    """Adam learning rate."""
-    ent_coef: float = DEFAULT_ENT_COEF
-    """Weight of the entropy bonus in the BC loss."""
-    min_log_std: float = DEFAULT_MIN_LOG_STD
-    """Floor on the actor's log-std (keeps exploration for any RL that follows)."""
-    policy_hidden: tuple[int, ...] = (64, 64)
-    """Hidden widths of the actor."""
-    log_std_init: float = -0.5
-    """Initial log-std of the Gaussian actor."""
-    eval_every: int = 1_000
-    """Evaluate on the true reward every this many gradient steps."""
-    eval_episodes: int = 10
-    """Episodes per evaluation (deterministic policy), played from the env's fixed evaluation
-    reset seeds (the same for every seed and method; docs/evaluation.md)."""
-    torch_threads: int = field(default=1, metadata={OPTION: "--threads"})
-    """torch.set_num_threads for this run (1 per worker in sweeps)."""
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments for the env constructor."""
-
-    def __post_init__(self) -> None:
-        # The only write: normalising the widths as given, before anyone sees the config.
-        object.__setattr__(self, "policy_hidden", tuple(int(h) for h in self.policy_hidden))
-        self.validate()
-
-    def validate(self) -> None:
-        """Raise :class:`MixgailError` (one line, naming the option) for an invalid value."""
-        for name, kind, low, inclusive in (
-            ("steps", int, 0, False), ("batch_size", int, 1, True), ("eval_every", int, 1, True),
-            ("eval_episodes", int, 1, True), ("torch_threads", int, 1, True), ("lr", float, 0.0, False),
-            ("ent_coef", float, 0.0, True), ("min_log_std", float, -math.inf, True),
-            ("log_std_init", float, -math.inf, True),
-        ):  # fmt: skip
-            check_number(_option(name), getattr(self, name), kind, low, inclusive)
-        check_widths(_option("policy_hidden"), self.policy_hidden)
-        if not isinstance(self.env_kwargs, dict):
-            raise MixgailError(f"{_option('env_kwargs')} must be a mapping of keyword arguments, got {self.env_kwargs!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain values for config.json."""
-        d = dataclasses.asdict(self)
-        d["policy_hidden"] = list(self.policy_hidden)
-        return {"algo": "bc", **d}
-
-    def replace(self, **changes: Any) -> BCConfig:
-        """A copy with ``changes`` (checked again); the config itself is frozen."""
-        return dataclasses.replace(self, **changes)
 
 
 class BCTrainer(ConfigLearner):

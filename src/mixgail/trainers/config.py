@@ -18,14 +18,13 @@ from dataclasses import dataclass, field
 from collections.abc import Callable, Iterable
 from typing import Any
 
+# Nothing here imports torch, scipy or numba (seconds): the CLI builds `mixgail train --help`
+# and `mixgail experiment --set` from this config (tests/cli/test_help_imports.py).
+from mixgail.algos.configs import PPOConfig, TRPOConfig
 from mixgail.algos.eta import validate_eta
-from mixgail.algos.ppo import PPOConfig
-from mixgail.algos.trpo import TRPOConfig
 from mixgail.config_fields import OPTION, check_number, check_widths, option_name
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import FORMS as COR_FORMS
-from mixgail.rewards.constraint import METHODS as COR_METHODS
-from mixgail.rewards.gail import REWARD_FORMS
+from mixgail.rewards.forms import COR_FORMS, COR_METHODS, REWARD_FORMS
 from mixgail.trainers.factories import METHODS, check_terms, method_spec
 from mixgail.trainers.optimizers import OPTIMIZERS
 

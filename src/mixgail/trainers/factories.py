@@ -17,22 +17,21 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
-import torch
-
 from mixgail.algos.weights import EtaWeights, FixedWeights
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import ConstraintReward
-from mixgail.rewards.cor_term import CorTerm
-from mixgail.rewards.gail import discriminator_loss, gradient_affecting_loss
-from mixgail.rewards.gail_term import GailTerm
-from mixgail.rewards.term import RewardTerm
 
+# The reward terms and losses import torch (and numba), which takes seconds; the factories
+# import them when they run, so that AdversarialConfig, which reads METHODS, and with it
+# the CLI's --help stay free of them.
 if TYPE_CHECKING:
+    import torch
+
     from mixgail.algos.weights import WeightSchedule
     from mixgail.data.demonstrations import Demonstrations
+    from mixgail.rewards.term import RewardTerm
     from mixgail.trainers.config import AdversarialConfig
 
-TermFactory = Callable[["AdversarialConfig", "Demonstrations", "Demonstrations | None"], RewardTerm]
+TermFactory = Callable[["AdversarialConfig", "Demonstrations", "Demonstrations | None"], "RewardTerm"]
 """(config, expert, negative) -> the run's term (negative None for a method without negatives)."""
 
 
@@ -43,12 +42,17 @@ class DiscLoss(Protocol):
 
 
 def _make_gail(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
+    from mixgail.rewards.gail_term import GailTerm
+
     return GailTerm(config.reward_form, config.absorbing, config.gamma)
 
 
 def _make_cor(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
     if negative is None:
         raise MixgailError("the cor reward term needs a negative dataset (--negative PATH)")
+    from mixgail.rewards.constraint import ConstraintReward
+    from mixgail.rewards.cor_term import CorTerm
+
     cor = ConstraintReward(expert.states, negative.states, alpha=config.alpha, form=config.cor_form,
                            method=config.cor_method, seed=config.seed)
     return CorTerm(cor, config.cor_offset)
@@ -64,12 +68,16 @@ the log prefix."""
 
 def _plain_loss(logits_policy: torch.Tensor, logits_expert: torch.Tensor,
                 logits_negative: torch.Tensor | None, eta: float) -> torch.Tensor:
+    from mixgail.rewards.gail import discriminator_loss
+
     return discriminator_loss(logits_policy, logits_expert)  # Algorithm 1 line 3
 
 
 def _negative_loss(logits_policy: torch.Tensor, logits_expert: torch.Tensor,
                    logits_negative: torch.Tensor | None, eta: float) -> torch.Tensor:
     assert logits_negative is not None
+    from mixgail.rewards.gail import gradient_affecting_loss
+
     return gradient_affecting_loss(logits_policy, logits_expert, logits_negative, eta)  # eq. 16
 
 

@@ -11,10 +11,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from mixgail.algos.policy_optimizer import PolicyOptimizer, PPOOptimizer, TRPOOptimizer
-from mixgail.nets.actor import GaussianActor
-
+# The optimisers import torch, which takes seconds; the factories import them when they run,
+# so that AdversarialConfig, which reads OPTIMIZERS, and with it the CLI's --help stay free of it.
 if TYPE_CHECKING:
+    from mixgail.algos.policy_optimizer import PolicyOptimizer
+    from mixgail.nets.actor import GaussianActor
     from mixgail.trainers.config import AdversarialConfig
 
 
@@ -27,10 +28,14 @@ class OptimizerEntry:
 
 
 def _make_trpo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+    from mixgail.algos.policy_optimizer import TRPOOptimizer
+
     return TRPOOptimizer(actor, config.trpo)
 
 
 def _make_ppo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+    from mixgail.algos.policy_optimizer import PPOOptimizer
+
     # seed + 3: the discriminator and critic generators use seed + 1 and seed + 2.
     return PPOOptimizer(actor, config.ppo, lr=config.ppo_lr, seed=config.seed + 3)
 
