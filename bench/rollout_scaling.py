@@ -111,11 +111,8 @@ def _trainers(env: str, expert, negative) -> dict[int, AdversarialTrainer]:
     return out
 
 
-def _rollout_cores(cpu: dict[str, float], t: dict[str, float]) -> dict[str, float] | None:
-    """Cores busy during the rollout phase of a run with workers (see the module docstring);
-    None without workers, where the learner's stepping and its own phases share one process."""
-    if t["workers"] == t["rollout"]:  # no workers: time/workers_s is the rollout itself
-        return None
+def _rollout_cores(cpu: dict[str, float], t: dict[str, float]) -> dict[str, float]:
+    """Cores busy during the rollout phase of a run with workers (see the module docstring)."""
     # The learner waits on the workers except in the transport (weights out, batches in and
     # concatenated), which counts as one busy core.
     parts = {"learner": t["rollout"] - t["workers"], "workers": cpu["workers"], "sims": cpu["sims"]}
@@ -164,7 +161,8 @@ def measure(env: str, rounds: int, warmup: int) -> dict:
             "worker_env_steps_per_s": round(steps / t["workers"]) if w else None,
             "learner_us_per_env_step": round(1e6 * t["learner"] / steps, 2),
             "transport_us_per_env_step": round(1e6 * (t["rollout"] - t["workers"]) / steps, 2) if w else None,
-            "rollout_cores": _rollout_cores(cpu_totals[w], t),
+            # Without workers the learner's stepping and its own phases share one process.
+            "rollout_cores": _rollout_cores(cpu_totals[w], t) if w else None,
         }
     one, two = per[1], per[2]
     cores = os.cpu_count() or 1

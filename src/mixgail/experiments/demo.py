@@ -49,8 +49,11 @@ class Demo:
     shows: str
     """One line: what the demo shows at its default size (printed at the end)."""
 
+    def size(self, quick: bool) -> DemoSize:
+        return self.quick if quick else self.default
+
     def make_preset(self, quick: bool) -> Preset:
-        size = self.quick if quick else self.default
+        size = self.size(quick)
         preset = make_preset(self.preset, self.env, size.steps)
         if self.methods is not None:
             preset = select_methods(preset, self.methods)
@@ -88,9 +91,11 @@ DEFAULT_ENV = "mixgail/Racing-v0"
 """The env of ``mixgail demo`` (the main job: a built-in simulator)."""
 
 MEASURED_S = {"default": 444, "quick": 70}
+"""Wall time of ``mixgail demo`` and ``mixgail demo --quick`` on the project's 2-core machine;
+the README and ``mixgail demo --help`` state the same figures (tests/experiments/test_demo.py)."""
+
 MEASURED_LOAD = "load average 1.5-8.4"
-"""Wall time of ``mixgail demo`` and ``mixgail demo --quick`` on the project's 2-core machine (at ``MEASURED_LOAD``); the README and ``mixgail demo --help`` state the same figures
-(tests/experiments/test_demo.py)."""
+"""The load the ``MEASURED_S`` figures were measured under (stated with them)."""
 
 
 def demo_for(env: str) -> Demo:
@@ -122,7 +127,7 @@ def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, s
     started = time.perf_counter()
     demo = demo_for(env)
     out = demo_out(out, env, quick)
-    size = demo.quick if quick else demo.default
+    size = demo.size(quick)
     preset = demo.make_preset(quick)
     report, _ = run_experiment(preset, size.seeds, out, workers=workers, show_progress=show_progress)
     print()
