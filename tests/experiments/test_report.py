@@ -46,6 +46,23 @@ def test_report_from_fabricated_runs(tmp_path: Path) -> None:
     assert (tmp_path / "table.md").read_text() == first
 
 
+def test_nested_experiments_stay_out_of_the_report(tmp_path: Path) -> None:
+    # `mixgail demo` keeps --quick and other envs in sub-folders (with their own data/), and a
+    # tuning grid point has its own report.json: same labels, other settings.
+    _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.8, 0.9])
+    _run(tmp_path / "runs", "MixGAIL", "mixgail", 0, [0.0, 0.9, 0.97, 1.0])  # published layout: runs/<method>/seed_k
+    (tmp_path / "data").mkdir()  # the experiment's own datasets do not hide it
+    quick = tmp_path / "quick"
+    (quick / "data").mkdir(parents=True)
+    _run(quick, "GAIL", "gail", 0, [0.0, 0.1])
+    point = tmp_path / "max_kl-0.02"
+    point.mkdir()
+    (point / "report.json").write_text("{}")
+    _run(point, "MixGAIL", "mixgail", 1, [0.0, 0.2])
+    report = build_report(tmp_path)
+    assert {label: len(runs) for label, runs in report.runs.items()} == {"GAIL": 1, "MixGAIL": 1}
+
+
 def test_a_run_cut_short_is_counted_to_its_own_end(tmp_path: Path) -> None:
     _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.8, 0.9])  # ran its 3,000 steps, never hit
     cut = _run(tmp_path, "GAIL", "gail", 1, [0.0, 0.4])  # stopped after 1,000 of 3,000

@@ -19,6 +19,7 @@ import csv
 import io
 import json
 import math
+import os
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,10 +145,30 @@ def check_same_protocol(runs: list[Run]) -> None:
         )
 
 
+def is_experiment_dir(path: Path) -> bool:
+    """Whether ``path`` holds an experiment of its own: its datasets (``data/``, made first by
+    every ``mixgail experiment`` and demo) or its report (``report.json``, e.g. a tuning grid point)."""
+    return (path / "data").is_dir() or (path / "report.json").is_file()
+
+
+def _run_configs(root: Path) -> list[Path]:
+    """The config.json files under ``root``, not descending into nested experiments (a demo's
+    ``quick/`` or other-env folders, tuning grid points): their runs share labels with this
+    experiment's but not its settings, so mixing them would corrupt every statistic."""
+    found = []
+    for folder, subdirs, files in os.walk(root):
+        here = Path(folder)
+        subdirs[:] = sorted(d for d in subdirs if not is_experiment_dir(here / d))
+        if "config.json" in files:
+            found.append(here / "config.json")
+    return sorted(found)
+
+
 def find_runs(root: Path) -> tuple[list[Run], list[str]]:
-    """All readable runs under ``root`` and one warning line per unreadable one."""
+    """All readable runs under ``root`` (nested experiments left out) and one warning line per
+    unreadable one."""
     runs, warnings = [], []
-    for config in sorted(root.rglob("config.json")):
+    for config in _run_configs(root):
         if _is_expert_run(config):
             continue  # an RL expert on the true reward (e.g. the negative-data source), not imitation
         try:
