@@ -161,6 +161,7 @@ def test_corrupt_and_missing_datasets(tmp_path: Path, capsys: pytest.CaptureFixt
          "--cor-offset 0.5 contradicts --paper (the paper's cor_offset is 0.0); drop one of them"),
         (("--paper", "--reward-form", "logit"), "gail", "10", "--reward-form logit contradicts --paper"),
         (("--paper", "--absorbing"), "gail", "10", "--absorbing True contradicts --paper"),
+        (("--paper", "--cor-absorbing"), "mixgail", "10", "--cor-absorbing True contradicts --paper"),
         (("--paper", "--optimizer", "ppo"), "gail", "10", "--optimizer ppo contradicts --paper"),
         (("--paper",), "bc", "10", "--paper sets the adversarial methods' settings; bc has none"),
     ],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -169,6 +170,19 @@ def test_cor_offset_shifts_the_cor_reward_term_only(tmp_path, pendulum_expert, p
     assert cor_mean == cor_mean_shifted == pytest.approx(float(plain["cor"].mean()))  # CoR itself is logged
     with pytest.raises(MixgailError, match="cor-offset"):
         _config("mixgail", cor_offset=float("nan"))
+
+
+def test_cor_absorbing_takes_the_absorbing_cor_from_the_datasets(tmp_path, pendulum_expert, pendulum_negative) -> None:
+    from mixgail.rewards.cor_term import CorTerm
+
+    # Negatives whose episodes end in a failure (terminated), an expert that never terminates.
+    crashes = dataclasses.replace(pendulum_negative, terminated=pendulum_negative.truncated.copy(),
+                                  truncated=np.zeros_like(pendulum_negative.truncated))
+    for flag, expected in ((True, 0.0), (False, None)):
+        trainer = AdversarialTrainer(_config("mixgail", cor_absorbing=flag), pendulum_expert, crashes,
+                                     tmp_path / str(flag))
+        (cor,) = [term for term in trainer.terms if isinstance(term, CorTerm)]
+        assert cor.absorbing == expected and cor.gamma == trainer.config.gamma
 
 
 def test_every_seed_and_method_is_evaluated_on_the_same_episodes(tmp_path, pendulum_expert, pendulum_negative) -> None:

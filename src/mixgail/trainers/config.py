@@ -48,6 +48,7 @@ PAPER_SETTINGS: dict[str, Any] = {
     "absorbing": False,         # episode ends as the paper's GAIL treats them
     "cor_form": "kernel-ratio",  # CoR as reconstructed in docs/cor.md (the paper's equation is lost)
     "cor_offset": 0.0,          # CoR in (0, 1), uncentred
+    "cor_absorbing": False,     # episode ends as the paper's CoR treats them
     "optimizer": "trpo",        # Algorithm 1's policy step
 }
 """The paper's settings of the method (``--paper``): they stay reproducible one option away
@@ -113,6 +114,13 @@ class AdversarialConfig:
     step survived pays, so where episodes end on a crash or a stall the term also rewards
     staying alive (standing still, if nothing ends that sooner; docs/rewards.md).
     ``reward/cor_mean`` logs CoR itself."""
+    cor_absorbing: bool = False
+    """Absorbing states for the CoR term, DAC's treatment of episode ends (docs/rewards.md): a
+    terminated step's ``cor`` reward also holds ``gamma * (CoR(s_abs) - cor_offset) / (1 - gamma)``,
+    the discounted value of the absorbing state it enters. CoR(s_abs) comes from the data like any
+    CoR: the share of terminated pairs among the expert states against among the negative ones
+    (0 where only the negatives terminate), so with the centred CoR a crash costs what it costs
+    in the data's eyes. False is the paper's CoR."""
     reward_form: str = "-logD"
     """Policy reward from D: -logD (paper) | log(1-D) | logit | env (the true reward instead
     of D's: a sanity check of the RL machinery, not imitation)."""

@@ -51,11 +51,12 @@ def _make_cor(config: AdversarialConfig, expert: Demonstrations, negative: Demon
     if negative is None:
         raise MixgailError("the cor reward term needs a negative dataset (--negative PATH)")
     from mixgail.rewards.constraint import ConstraintReward
-    from mixgail.rewards.cor_term import CorTerm
+    from mixgail.rewards.cor_term import CorTerm, absorbing_cor
 
     cor = ConstraintReward(expert.states, negative.states, alpha=config.alpha, form=config.cor_form,
                            method=config.cor_method, seed=config.seed)
-    return CorTerm(cor, config.cor_offset)
+    absorbing = absorbing_cor(expert.terminated, negative.terminated) if config.cor_absorbing else None
+    return CorTerm(cor, config.cor_offset, absorbing, config.gamma)
 
 
 TERMS: dict[str, TermFactory] = {
@@ -81,7 +82,7 @@ def _negative_loss(logits_policy: torch.Tensor, logits_expert: torch.Tensor,
     return gradient_affecting_loss(logits_policy, logits_expert, logits_negative, eta)  # eq. 16
 
 
-_COR_FIELDS = ("alpha", "cor_form", "cor_method", "cor_offset")
+_COR_FIELDS = ("alpha", "cor_form", "cor_method", "cor_offset", "cor_absorbing")
 
 
 @dataclass(frozen=True)
