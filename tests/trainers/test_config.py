@@ -108,3 +108,16 @@ def test_a_flat_saved_config_reads_back(tmp_path) -> None:
     assert AdversarialConfig.from_saved(saved) == config
     old = {k: v for k, v in saved.items() if k != "cor_offset"}  # recorded before cor_offset existed
     assert AdversarialConfig.from_saved(old).cor_offset == 0.0
+
+
+def test_paper_settings_pick_the_papers_eta_decay_unless_a_schedule_is_given() -> None:
+    from mixgail.trainers.config import PAPER_ETA_SCHEDULE, PAPER_SETTINGS, with_paper_settings
+
+    def option(key, value):
+        return f"--{key} {value}"
+
+    assert with_paper_settings({}, option, "mixgail") == {**PAPER_SETTINGS, "eta_schedule": PAPER_ETA_SCHEDULE}
+    # MG (const) is one of the paper's columns too: a given schedule is not a contradiction.
+    assert with_paper_settings({"eta_schedule": "constant"}, option, "mixgail")["eta_schedule"] == "constant"
+    assert "eta_schedule" not in with_paper_settings({}, option, "gail")  # GAIL has no eta
+    assert AdversarialConfig(algo="mixgail").eta_schedule == "constant"  # the default, with the centred CoR

@@ -89,7 +89,7 @@ def test_the_builtin_methods_parts() -> None:
         "gail": ("gail",), "mixgail": ("gail", "cor"), "mixgail-gradient": ("gail",)}
     assert [algo for algo, spec in METHODS.items() if spec.disc_negatives] == ["mixgail-gradient"]
     assert _config("mixgail-gradient").eta_schedule == "exponential"
-    assert _config("mixgail").eta_schedule == "conditional"
+    assert _config("mixgail").eta_schedule == "constant"  # with the centred CoR (docs/rewards.md)
     with pytest.raises(MixgailError, match="unknown algo 'gal'"):
         factories.method_spec("gal")
 

@@ -196,7 +196,7 @@ def train(
     address: str | None = typer.Option(
         None, "--address", help="--backend ray: the cluster's HOST:PORT (default: RAY_ADDRESS, else Ray on this machine)."
     ),
-    paper: bool = typer.Option(False, "--paper", help="The paper's settings of the method (-logD, no absorbing state, CoR in (0, 1), TRPO); contradicting options are refused."),
+    paper: bool = typer.Option(False, "--paper", help="The paper's settings of the method (-logD, no absorbing state, CoR in (0, 1), TRPO; MixGAIL's conditional eta decay unless --eta-schedule is given); contradicting options are refused."),
     quiet: bool = quiet_option(),
 ) -> None:
     """Train an imitation learner (GAIL, MixGAIL, gradient-affecting MixGAIL or BC)."""
@@ -208,7 +208,7 @@ def train(
             raise MixgailError("--paper sets the adversarial methods' settings; bc has none of them")
         from mixgail.trainers.config import with_paper_settings
 
-        given = with_paper_settings(given, lambda key, value: f"{_option(key)} {value}")
+        given = with_paper_settings(given, lambda key, value: f"{_option(key)} {value}", algo)
     run_training(
         TrainOptions(
             algo=algo, env=env, expert=expert, steps=steps, out=out, negative=negative,

@@ -123,9 +123,9 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
     - table2: GAIL vs MixGAIL at expert:negative ratios 8:2, 7:3, 5:5, equal total pairs.
     - table3: GAIL vs MixGAIL with exponential eta decay, both with BC pretraining.
     - matrix: the evidence matrix (docs/results/README.md): GAIL vs MixGAIL with the library's
-      defaults vs MixGAIL with the paper's settings (``PAPER_SETTINGS``), Table I's data sizes
-      and conditional eta decay; a "GAIL (paper)" column joins them when GAIL's defaults
-      differ from the paper's.
+      defaults (every setting the library's default, the eta schedule included) vs MixGAIL with
+      the paper's settings (``PAPER_SETTINGS`` and conditional eta decay), Table I's data
+      sizes; a "GAIL (paper)" column joins them when GAIL's defaults differ from the paper's.
     """
     if name not in PRESETS:
         raise MixgailError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}")
@@ -169,7 +169,7 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
         methods = (
             MethodSpec("GAIL", "gail", gail_pairs),
             *((MethodSpec("GAIL (paper)", "gail", gail_pairs, 0, paper_gail),) if paper_gail else ()),
-            MethodSpec("MixGAIL", "mixgail", e, n, decay),
+            MethodSpec("MixGAIL", "mixgail", e, n),  # the library's defaults, whatever they are
             MethodSpec("MixGAIL (paper)", "mixgail", e, n, {**decay, **PAPER_SETTINGS}),
         )
         title = "Evidence matrix: GAIL vs MixGAIL (defaults) vs MixGAIL (the paper's settings)"

@@ -56,8 +56,16 @@ whatever the defaults become (docs/rewards.md). Settings the paper leaves open (
 learning rates, the KL bound, alpha) are not part of it."""
 
 
-def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], str]) -> dict[str, Any]:
-    """``settings`` with :data:`PAPER_SETTINGS` added.
+PAPER_ETA_SCHEDULE = "conditional"
+"""The paper's MixGAIL decays eta by eqs. 12-13 (Algorithm 1 line 5, "MG (decay)"). Not part of
+:data:`PAPER_SETTINGS`: the paper also runs a constant eta ("MG (const)", Table I), so
+``--paper`` only picks it where no schedule is given (:func:`with_paper_settings`)."""
+
+
+def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], str],
+                        algo: str | None = None) -> dict[str, Any]:
+    """``settings`` with :data:`PAPER_SETTINGS` added, and for ``algo`` mixgail the paper's eta
+    schedule (:data:`PAPER_ETA_SCHEDULE`) unless ``settings`` names one.
 
     Args:
         settings: config fields given by the user.
@@ -70,7 +78,10 @@ def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], s
         if key in settings and settings[key] != paper:
             raise MixgailError(f"{option(key, settings[key])} contradicts --paper (the paper's {key} is "
                                f"{paper!r}); drop one of them")
-    return {**settings, **PAPER_SETTINGS}
+    paper = {**settings, **PAPER_SETTINGS}
+    if algo == "mixgail":
+        paper.setdefault("eta_schedule", PAPER_ETA_SCHEDULE)
+    return paper
 
 
 LEGACY_DEFAULTS: dict[str, Any] = {
@@ -97,8 +108,10 @@ class AdversarialConfig:
     eta0: float = 1.0
     """Initial weight eta of the CoR term (mixgail) or of the negative term (mixgail-gradient)."""
     eta_schedule: str | None = None
-    """constant | exponential | conditional (default: conditional for mixgail, exponential for
-    mixgail-gradient, as in the paper's TORCS experiments; conditional needs mixgail's CoR critic)."""
+    """constant | exponential | conditional (default: constant for mixgail, the schedule that goes
+    with the centred CoR (docs/rewards.md); exponential for mixgail-gradient, as in the paper's
+    TORCS experiments). conditional (eqs. 12-13, Algorithm 1) is the paper's MixGAIL, "MG (decay)",
+    and what ``--paper`` picks when no schedule is given; it needs mixgail's CoR critic."""
     eta_decay: float = 0.98
     """epsilon: eta <- epsilon * eta when the schedule decays."""
     alpha: float = 1.0

@@ -119,7 +119,10 @@ METHODS: dict[str, MethodSpec] = {
         ("gail",), lambda config: FixedWeights({"gail": 1.0}),
         unused_fields=("eta0", "eta_schedule", "eta_decay", "negative", *_COR_FIELDS),
     ),
-    "mixgail": MethodSpec(("gail", "cor"), _eta_weights("cor"), uses_negative=True),
+    # Constant eta by default: with the centred CoR the term no longer pays for length, so
+    # there is no bias left for a decay to remove, and on Racing-v0 the decay took CoR's weight
+    # away before the policy reached the corner where the negatives crash (docs/rewards.md).
+    "mixgail": MethodSpec(("gail", "cor"), _eta_weights("cor"), uses_negative=True, default_eta_schedule="constant"),
     "mixgail-gradient": MethodSpec(
         ("gail",), _eta_weights(None), _negative_loss, disc_negatives=True, uses_negative=True,
         unused_fields=_COR_FIELDS, default_eta_schedule="exponential", conditional_eta=False,
