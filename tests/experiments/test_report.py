@@ -12,8 +12,9 @@ from mixgail.cli import main
 from mixgail.experiments.report import build_report, render_markdown, write_report
 
 
-def _run(root: Path, label: str, algo: str, seed: int, curve: list[float], steps: int = 1000) -> Path:
-    d = root / label / f"seed_{seed}"
+def _run(root: Path, label: str, algo: str, seed: int, curve: list[float], steps: int = 1000,
+         folder: str | None = None) -> Path:
+    d = root / (folder or label) / f"seed_{seed}"
     d.mkdir(parents=True)
     (d / "config.json").write_text(json.dumps({"label": label, "algo": algo, "seed": seed, "steps": steps * (len(curve) - 1)}))
     rows = ["env_steps,eval_return,scaled_performance,eta"]
@@ -61,6 +62,19 @@ def test_nested_experiments_stay_out_of_the_report(tmp_path: Path) -> None:
     _run(point, "MixGAIL", "mixgail", 1, [0.0, 0.2])
     report = build_report(tmp_path)
     assert {label: len(runs) for label, runs in report.runs.items()} == {"GAIL": 1, "MixGAIL": 1}
+
+
+def test_variants_of_one_method_in_their_own_folders_get_their_own_columns(tmp_path: Path) -> None:
+    # `mixgail experiment matrix --methods MixGAIL --set eta_decay=1.0` keeps the label "MixGAIL";
+    # its runs copied beside the defaults' must not be averaged with them.
+    _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.8, 0.9])
+    _run(tmp_path, "MixGAIL", "mixgail", 0, [0.0, 0.9, 0.97, 1.0], folder="mixgail")
+    _run(tmp_path, "MixGAIL", "mixgail", 1, [0.0, 0.8, 0.97, 1.0], folder="mixgail")
+    _run(tmp_path, "MixGAIL", "mixgail", 0, [0.0, 0.1, 0.2, 0.3], folder="mixgail-const")
+    report = build_report(tmp_path)
+    assert {label: len(runs) for label, runs in report.runs.items()} == {
+        "GAIL": 1, "MixGAIL (mixgail)": 2, "MixGAIL (mixgail-const)": 1}
+    assert len(report.comparisons) == 2  # each variant against GAIL
 
 
 def test_a_run_cut_short_is_counted_to_its_own_end(tmp_path: Path) -> None:

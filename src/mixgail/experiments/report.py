@@ -21,7 +21,7 @@ import json
 import math
 import os
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -178,6 +178,23 @@ def find_runs(root: Path) -> tuple[list[Run], list[str]]:
     return runs, warnings
 
 
+def _distinct_labels(runs: list[Run], root: Path) -> list[Run]:
+    """``runs`` with a label shared by runs of different method folders made distinct by the
+    folder (``MixGAIL (mixgail-const)``): variants of one method run with ``--set`` keep the
+    method's label, and one column over all of them would mix their settings."""
+    folders: dict[str, set[Path]] = defaultdict(set)
+    for run in runs:
+        folders[run.label].add(run.path.parent)
+
+    def name(folder: Path, label: str) -> str:
+        # The folder's name where that tells the label's folders apart, else its path under root.
+        names = [f.name for f in folders[label]]
+        return folder.name if names.count(folder.name) == 1 else (folder.relative_to(root).as_posix() or root.name)
+
+    return [replace(run, label=f"{run.label} ({name(run.path.parent, run.label)})")
+            if len(folders[run.label]) > 1 else run for run in runs]
+
+
 def _is_expert_run(config_path: Path) -> bool:
     try:
         return json.loads(config_path.read_text()).get("algo") in ("ppo", "trpo")
@@ -214,7 +231,7 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
         raise MixgailError(f"no run directories with config.json and progress.csv under {root}{detail}")
     check_same_protocol(runs)
     by_label: dict[str, list[Run]] = defaultdict(list)
-    for run in runs:
+    for run in _distinct_labels(runs, root):
         by_label[run.label].append(run)
     order = sorted(by_label, key=lambda lab: (by_label[lab][0].algo != "gail", lab))
     summaries = [
