@@ -26,7 +26,7 @@ def test_matrix_preset_has_the_defaults_and_the_papers_settings() -> None:
     by_label = {m.label: m for m in preset.methods}
     assert list(by_label) == ["GAIL", "MixGAIL", "MixGAIL (paper)"]  # GAIL's defaults are the paper's
     assert by_label["MixGAIL (paper)"].overrides == {"eta_schedule": "conditional", **PAPER_SETTINGS}
-    assert by_label["MixGAIL"].overrides == {"eta_schedule": "conditional"}
+    assert by_label["MixGAIL"].overrides == {}  # the library's defaults, the eta schedule included
     table1 = {m.label: m for m in make_preset("table1", "mixgail/Racing-v0").methods}
     assert by_label["GAIL"].expert_pairs == table1["GAIL"].expert_pairs  # Table I's data sizes
     assert (by_label["MixGAIL"].expert_pairs, by_label["MixGAIL"].negative_pairs) == (

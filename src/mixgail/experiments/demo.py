@@ -72,7 +72,7 @@ DEMOS = {
         Demo(
             env="mixgail/Racing-v0", preset="matrix", methods=None,
             default=DemoSize(seeds=10, steps=300_000), quick=DemoSize(seeds=2, steps=20_480),
-            shows="GAIL vs MixGAIL with the library's defaults (centred CoR) vs MixGAIL with the paper's "
+            shows="GAIL vs MixGAIL with the library's defaults (centred CoR, constant eta) vs MixGAIL with the paper's "
                   "settings on the built-in TORCS-like Racing-v0, in the first 300k env steps "
                   "(docs/results/demo/README.md)",
         ),
