@@ -5,8 +5,8 @@ demonstrations -> GAIL and MixGAIL over several seeds in parallel -> a table (hi
 IQM, probability of improvement with CIs; printed and in table.md), the learning curves
 (curves.png) and, on the built-in driving sims, a GIF of each method's final drive.
 
-``mixgail demo`` runs the demo of ``DEFAULT_ENV``, the evidence matrix on the built-in
-Racing-v0 (GAIL vs MixGAIL with the defaults vs MixGAIL with the paper's settings); ``--env``
+``mixgail demo`` runs the demo of ``DEFAULT_ENV``, the evidence matrix's GAIL and MixGAIL
+(the library's defaults) on the built-in Racing-v0 at its budget of 1M env steps; ``--env``
 runs another env's demo instead: the paper's RC-car Table III on RCCar-v0 (where both methods
 reach the expert at once) or GAIL vs MixGAIL on Pendulum-v1. Why Racing-v0, with the
 measurements: docs/results/demo/README.md.
@@ -70,11 +70,13 @@ DEMOS = {
                   "after BC, a tie (docs/results/README.md)",
         ),
         Demo(
-            env="mixgail/Racing-v0", preset="matrix", methods=None,
-            default=DemoSize(seeds=10, steps=300_000), quick=DemoSize(seeds=2, steps=20_480),
-            shows="GAIL vs MixGAIL with the library's defaults (centred CoR, constant eta) vs MixGAIL with the paper's "
-                  "settings on the built-in TORCS-like Racing-v0, in the first 300k env steps "
-                  "(docs/results/demo/README.md)",
+            # 1M steps: GAIL's seeds mostly stall at the corner where the negatives crash, while
+            # MixGAIL's get past it (docs/results/matrix); 7 seeds x 2 methods fit 15 minutes.
+            # In the first 300k steps the two are level (docs/results/demo_300k).
+            env="mixgail/Racing-v0", preset="matrix", methods=("GAIL", "MixGAIL"),
+            default=DemoSize(seeds=7, steps=1_000_000), quick=DemoSize(seeds=2, steps=20_480),
+            shows="GAIL vs MixGAIL with the library's defaults (centred CoR, constant eta) on the built-in "
+                  "TORCS-like Racing-v0, 1M env steps per run (docs/results/demo/README.md)",
         ),
         Demo(
             env="Pendulum-v1", preset="matrix", methods=("GAIL", "MixGAIL"),
