@@ -82,7 +82,7 @@ def test_a_resumed_run_ends_where_an_unstopped_one_does(tmp_path: Path) -> None:
     whole, _ = train_bc(config, tmp_path / "whole", expert=expert)
     train_bc(config.replace(steps=20), tmp_path / "split", expert=expert)
     assert (tmp_path / "split" / "checkpoint.pt").is_file()
-    with pytest.raises(MixgailError, match="different configuration"):
+    with pytest.raises(MixgailError, match=r"other settings \(lr 0\.0003 -> 0\.01\)"):
         train_bc(config.replace(lr=1e-2), tmp_path / "split", expert=expert, resume=True)
     resumed, _ = train_bc(config, tmp_path / "split", expert=expert, resume=True)
     whole_state, resumed_state = whole.state_dict(), resumed.state_dict()

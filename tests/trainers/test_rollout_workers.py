@@ -97,7 +97,7 @@ def test_a_checkpoint_of_another_worker_count_is_refused(tmp_path, rccar_data) -
     _train(_config(steps=256, rollout_workers=2), rccar_data, tmp_path / "run")
     trainer = AdversarialTrainer(_config(rollout_workers=1), *rccar_data, tmp_path / "run")
     try:
-        with pytest.raises(MixgailError, match="different configuration"):
+        with pytest.raises(MixgailError, match="other settings .rollout_workers 2 -> 1."):
             trainer.resume()
     finally:
         trainer.close()

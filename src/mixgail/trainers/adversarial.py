@@ -55,6 +55,7 @@ from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.driver import (
     Attributes,
     ConfigLearner,
+    check_same_config,
     Evaluation,
     GeneratorState,
     GlobalRNG,
@@ -422,8 +423,7 @@ class AdversarialTrainer(ConfigLearner):
         # The budget may grow, and the backend may change: a run's result depends on its seed and
         # number of workers, not on where they run (docs/scaling.md).
         same = {"steps": saved.steps, "rollout_backend": saved.rollout_backend}
-        if saved.to_dict() != {**self.config.to_dict(), **same}:
-            raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
+        check_same_config(saved.to_dict(), {**self.config.to_dict(), **same}, path)
 
     def policy_metadata(self) -> dict[str, Any]:
         # The GIF caption's method and seed.

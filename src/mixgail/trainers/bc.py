@@ -36,6 +36,7 @@ from mixgail.seeding import seed_everything
 from mixgail.trainers.driver import (
     Attributes,
     ConfigLearner,
+    check_same_config,
     Evaluation,
     GlobalRNG,
     RunDriver,
@@ -158,8 +159,7 @@ class BCTrainer(ConfigLearner):
 
     def check_resumable(self, state: dict[str, Any], path: Path) -> None:
         saved = dict(state.get("config") or {})
-        if {**saved, "steps": self.config.steps} != self.config.to_dict():
-            raise MixgailError(f"{path} was written with a different configuration; resume with the same options")
+        check_same_config({**saved, "steps": self.config.steps}, self.config.to_dict(), path)
 
     def policy_metadata(self) -> dict[str, Any]:
         return {"env_steps": 0, "bc_steps": self.bc_steps, "algo": "bc"}

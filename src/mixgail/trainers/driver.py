@@ -264,6 +264,16 @@ class Learner(Protocol):
         """Files the kind writes with each checkpoint besides the checkpoint itself."""
 
 
+def check_same_config(saved: dict[str, Any], given: dict[str, Any], path: Path) -> None:
+    """A one-line MixgailError naming the settings in which the checkpoint at ``path`` (its
+    config ``saved``) differs from this run's (``given``), saved value -> given value."""
+    keys = sorted(k for k in set(saved) | set(given) if saved.get(k) != given.get(k))
+    if keys:
+        changes = ", ".join(f"{k} {saved.get(k)!r} -> {given.get(k)!r}" for k in keys)
+        raise MixgailError(f"{path} was written with other settings ({changes}); resume with the same "
+                           "options, or start another run")
+
+
 class ConfigLearner:
     """Defaults for a learner whose ``config`` has ``seed`` and ``steps`` (the budget): nothing
     to do at the start or with a checkpoint, any checkpoint of its kind resumes."""
