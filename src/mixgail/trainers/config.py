@@ -56,16 +56,18 @@ whatever the defaults become (docs/rewards.md). Settings the paper leaves open (
 learning rates, the KL bound, alpha) are not part of it."""
 
 
-PAPER_ETA_SCHEDULE = "conditional"
+PAPER_ETA_SCHEDULE = METHODS["mixgail"].paper_eta_schedule
 """The paper's MixGAIL decays eta by eqs. 12-13 (Algorithm 1 line 5, "MG (decay)"). Not part of
 :data:`PAPER_SETTINGS`: the paper also runs a constant eta ("MG (const)", Table I), so
-``--paper`` only picks it where no schedule is given (:func:`with_paper_settings`)."""
+``--paper`` only picks it where no schedule is given (``MethodSpec.paper_eta_schedule``,
+:func:`with_paper_settings`)."""
 
 
 def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], str],
                         algo: str | None = None) -> dict[str, Any]:
-    """``settings`` with :data:`PAPER_SETTINGS` added, and for ``algo`` mixgail the paper's eta
-    schedule (:data:`PAPER_ETA_SCHEDULE`) unless ``settings`` names one.
+    """``settings`` with :data:`PAPER_SETTINGS` added, and ``algo``'s paper eta schedule
+    (``MethodSpec.paper_eta_schedule``; mixgail: :data:`PAPER_ETA_SCHEDULE`) unless
+    ``settings`` names one.
 
     Args:
         settings: config fields given by the user.
@@ -79,8 +81,9 @@ def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], s
             raise MixgailError(f"{option(key, settings[key])} contradicts --paper (the paper's {key} is "
                                f"{paper!r}); drop one of them")
     paper = {**settings, **PAPER_SETTINGS}
-    if algo == "mixgail":
-        paper.setdefault("eta_schedule", PAPER_ETA_SCHEDULE)
+    schedule = METHODS[algo].paper_eta_schedule if algo in METHODS else None
+    if schedule is not None:
+        paper.setdefault("eta_schedule", schedule)
     return paper
 
 

@@ -103,6 +103,9 @@ class MethodSpec:
     """Config fields the method does not read: left out of its config.json."""
     default_eta_schedule: str = "conditional"
     """eta_schedule when the config leaves it None."""
+    paper_eta_schedule: str | None = None
+    """eta_schedule that ``--paper`` picks when none is given (None: the default's is the paper's,
+    or the method has no eta)."""
     conditional_eta: bool = True
     """Whether the conditional eta rule applies (it needs the critic of the eta-weighted term)."""
 
@@ -122,7 +125,9 @@ METHODS: dict[str, MethodSpec] = {
     # Constant eta by default: with the centred CoR the term no longer pays for length, so
     # there is no bias left for a decay to remove, and on Racing-v0 the decay took CoR's weight
     # away before the policy reached the corner where the negatives crash (docs/rewards.md).
-    "mixgail": MethodSpec(("gail", "cor"), _eta_weights("cor"), uses_negative=True, default_eta_schedule="constant"),
+    # The paper's MixGAIL decays eta by eqs. 12-13 ("MG (decay)"); --paper picks that.
+    "mixgail": MethodSpec(("gail", "cor"), _eta_weights("cor"), uses_negative=True,
+                          default_eta_schedule="constant", paper_eta_schedule="conditional"),
     "mixgail-gradient": MethodSpec(
         ("gail",), _eta_weights(None), _negative_loss, disc_negatives=True, uses_negative=True,
         unused_fields=_COR_FIELDS, default_eta_schedule="exponential", conditional_eta=False,
