@@ -55,3 +55,23 @@ def test_pairs_and_settings_reach_every_run() -> None:
     assert len(specs) == 8
     assert all(s.config["cor_method"] == "knn" and s.config["max_kl"] == 0.02 for s in specs)
     assert {s.config["eta_schedule"] for s in specs if s.config["algo"] == "mixgail"} == {"conditional", "constant"}
+
+
+def test_a_setting_every_reading_method_shares_may_be_set() -> None:
+    """Table II's ratios all decay eta (GAIL does not read it): --set eta_schedule=constant
+    reruns the same comparison with another schedule, so it is allowed there and refused
+    where the methods differ in it (Table I, the matrix)."""
+    from mixgail.cli.experiments import parse_settings
+    from mixgail.errors import MixgailError
+    from mixgail.experiments.presets import make_preset
+    from mixgail.experiments.runner import make_specs
+
+    table2 = make_preset("table2", "mixgail/Torcs-v0", pairs=48_798)
+    overrides = parse_settings(["eta_schedule=constant"], table2)
+    data = {(label, n): f"data/{label}_{n}" for m in table2.methods
+            for label, n in (("expert", m.expert_pairs), ("negative", m.negative_pairs))}
+    specs = make_specs(table2, 1, Path("out"), data, overrides)
+    assert {s.config["eta_schedule"] for s in specs if s.config["algo"] == "mixgail"} == {"constant"}
+    for name in ("table1", "matrix"):
+        with pytest.raises(MixgailError, match="the preset's methods differ in it"):
+            parse_settings(["eta_schedule=constant"], make_preset(name, "mixgail/Torcs-v0"))

@@ -15,7 +15,7 @@ from typing import Any
 
 from mixgail.errors import MixgailError
 from mixgail.experiments.presets import Preset
-from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.config import AdversarialConfig, UNUSED_FIELDS
 
 SET_BY_EXPERIMENT = {"label": "the preset", "algo": "the preset", "env": "--env", "steps": "--steps",
                      "seed": "--seeds", "expert": "the preset's data", "negative": "the preset's data",
@@ -32,10 +32,24 @@ def _key(key: str, option: str, preset: Preset) -> str:
         raise MixgailError(f"{option} {key}: unknown setting; known: {known}")
     if key in SET_BY_EXPERIMENT:
         raise MixgailError(f"{option} {key}: set by {SET_BY_EXPERIMENT[key]}, not by {option}")
-    if any(key in method.overrides for method in preset.methods):
+    if len(_values_read(preset, key)) > 1:
         raise MixgailError(f"{option} {key}: the preset's methods differ in it, so one value for all would "
                            f"erase the comparison")
     return key
+
+
+def _values_read(preset: Preset, key: str) -> set[str]:
+    """The distinct values of ``key`` among the preset's methods that read it (a method's own
+    override, else its default), as JSON. One value (Table II's ratios all decay eta; GAIL does
+    not read eta) means a --set of it for every run compares the same methods, with another value.
+    """
+    values = set()
+    for method in preset.methods:
+        if key in UNUSED_FIELDS.get(method.algo, ()):
+            continue
+        config = AdversarialConfig(**{**method.overrides, "algo": method.algo})
+        values.add(json.dumps(getattr(config, key), sort_keys=True, default=str))
+    return values
 
 
 def _value(text: str) -> object:
