@@ -40,6 +40,31 @@ def test_sample_log_probs_match_actor_and_act_respects_bounds():
         policy.act(np.zeros((2, 4), np.float32))
 
 
+def test_sample_is_the_written_out_gaussian_bit_for_bit():
+    """sample = sample_with_noise + log_probs_of_noise, and both are the Gaussian written out
+    (normalise, mean net, one randn, mean + exp(log_std) * noise): the same bits as before the
+    rollout path split them, so runs resume across that change identically."""
+    policy = make_policy()
+    rng = np.random.default_rng(2)
+    policy.normalizer.update(rng.normal(size=(40, 3)))
+    with torch.no_grad():
+        policy.actor.log_std.copy_(torch.tensor([-0.3, 0.2]))
+    obs = rng.normal(size=(8, 3)).astype(np.float32)
+    actions, log_probs = policy.sample(obs, torch.Generator().manual_seed(4))
+    with torch.inference_mode():
+        x = torch.from_numpy(obs)
+        mean_n = policy.normalizer.mean.to(torch.float32)
+        std_n = torch.sqrt(policy.normalizer.var + policy.normalizer.eps).to(torch.float32)
+        mean = policy.actor.mean_net(torch.clamp((x - mean_n) / std_n, -policy.normalizer.clip, policy.normalizer.clip))
+        noise = torch.randn(mean.shape, generator=torch.Generator().manual_seed(4), dtype=mean.dtype)
+        expected = mean + policy.actor.log_std.exp() * noise
+        expected_lp = (-0.5 * noise.square() - policy.actor.log_std - 0.5 * float(np.log(2.0 * np.pi))).sum(dim=-1)
+    assert np.array_equal(actions, expected.numpy()) and np.array_equal(log_probs, expected_lp.numpy())
+    steps = np.stack([policy.sample_with_noise(obs, torch.Generator().manual_seed(s))[1] for s in range(5)])
+    per_step = np.stack([policy.log_probs_of_noise(n) for n in steps])
+    assert np.array_equal(policy.log_probs_of_noise(steps), per_step)
+
+
 def test_save_load_round_trip(tmp_path):
     policy = make_policy()
     obs = np.random.default_rng(1).normal(size=(10, 3)).astype(np.float32)

@@ -168,6 +168,7 @@ def collect_rollout(
     actions_buf = np.empty((num_steps, num_envs, act_dim), np.float32)
     env_actions_buf = np.empty((num_steps, num_envs, act_dim), np.float32)
     log_probs_buf = np.full((num_steps, num_envs), np.nan, np.float32)
+    noise_buf = np.empty((num_steps, num_envs, act_dim), np.float32) if driver is None else None
     rewards_buf = np.empty((num_steps, num_envs), np.float32)
     terminated_buf = np.empty((num_steps, num_envs), bool)
     truncated_buf = np.empty((num_steps, num_envs), bool)
@@ -184,8 +185,8 @@ def collect_rollout(
         for key in info_keys:
             obs_info[key][t] = _info_column(state.info, key, num_envs)
         if driver is None:
-            actions, log_probs = policy.sample(obs, state.generator)  # type: ignore[union-attr]
-            log_probs_buf[t] = log_probs
+            # Log-probs come from the noise after the loop: one batched call, not one per step.
+            actions, noise_buf[t] = policy.sample_with_noise(obs, state.generator)  # type: ignore[union-attr,index]
             env_actions = scaler.to_env(actions)
         else:
             raw = np.asarray(driver(obs), dtype=np.float32).reshape(num_envs, act_dim)
@@ -226,6 +227,8 @@ def collect_rollout(
 
     state.obs = obs
     state.env_steps += num_steps * num_envs
+    if noise_buf is not None:
+        log_probs_buf[:] = policy.log_probs_of_noise(noise_buf)  # type: ignore[union-attr]
     if policy is not None and update_normalizer:
         policy.normalizer.update(obs_buf.reshape(-1, obs_dim))
 

@@ -59,9 +59,27 @@ class RunningNormalizer(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Normalise ``x`` (..., *shape) -> same shape and dtype as ``x``."""
-        mean = self.mean.to(x.dtype)
-        std = torch.sqrt(self.var + self.eps).to(x.dtype)
+        mean, std = self._moments(x.dtype)
         return torch.clamp((x - mean) / std, -self.clip, self.clip)
+
+    def _moments(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        """``mean`` and ``sqrt(var + eps)`` as ``dtype``, computed once per change of the
+        statistics: a rollout normalises one small batch per env step, and these four tensor
+        ops were a fifth of its policy's time (docs/scaling.md). The key holds each buffer's
+        identity, storage and in-place version counter, so an update, a ``load_state_dict``
+        or any in-place edit or reassignment of a buffer recomputes them; the values are the
+        same ops on the same inputs, so the result is bit for bit the uncached one."""
+        key = (dtype, self.eps, id(self.mean), self.mean.data_ptr(), self.mean._version,
+               id(self.var), self.var.data_ptr(), self.var._version)
+        cached = self.__dict__.get("_moments_cache")
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        # Outside inference mode, so the cached tensors may also enter autograd-recorded ops.
+        with torch.inference_mode(False), torch.no_grad():
+            mean = self.mean.to(dtype)
+            std = torch.sqrt(self.var + self.eps).to(dtype)
+        self.__dict__["_moments_cache"] = (key, mean, std)
+        return mean, std
 
     def get_extra_state(self) -> dict:
         return {"frozen": bool(self.frozen), "clip": self.clip, "eps": self.eps}

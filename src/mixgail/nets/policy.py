@@ -234,17 +234,40 @@ class Policy(nn.Module):
             actions: (B, act_dim) float32, actor space, *unclipped* (what log-probs refer to).
             log_probs: (B,) float32, log pi(actions | obs).
         """
+        actions, noise = self.sample_with_noise(obs, generator)
+        return actions, self.log_probs_of_noise(noise)
+
+    def sample_with_noise(
+        self, obs: np.ndarray, generator: torch.Generator | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sample` without the log-probs: the actions and the standard-normal draws
+        that made them, ``actions = mean + exp(log_std) * noise``.
+
+        The rollout's per-step path (:func:`mixgail.data.rollout.collect_rollout`): it turns a
+        whole rollout's noise into log-probs with one :meth:`log_probs_of_noise` call after
+        the loop instead of five tensor ops per step (docs/scaling.md).
+
+        Returns:
+            actions: (B, act_dim) float32, actor space, unclipped.
+            noise: (B, act_dim) float32.
+        """
         with torch.inference_mode():
             obs_norm = self._obs_tensor(obs)
             mean = self.actor.mean_net(obs_norm)
-            std = self.actor.log_std.exp()
             noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
-            actions = mean + std * noise
-            # log N(a; mu, std) summed over dims, written out to avoid building a Normal.
-            log_probs = (
-                -0.5 * noise.square() - self.actor.log_std - 0.5 * float(np.log(2.0 * np.pi))
-            ).sum(dim=-1)
-        return actions.numpy(), log_probs.numpy()
+            actions = mean + self.actor.log_std.exp() * noise
+        return actions.numpy(), noise.numpy()
+
+    def log_probs_of_noise(self, noise: np.ndarray) -> np.ndarray:
+        """log pi(actions | obs) of actions drawn as ``mean + std * noise``: (..., act_dim)
+        noise -> (...) float32. The Gaussian's log-density at such an action depends on the
+        noise and log_std only, ``sum_j -noise_j^2 / 2 - log_std_j - log(2 pi) / 2``; written out
+        to avoid building a Normal, and elementwise, so any batch shape gives the values one
+        step's batch would."""
+        with torch.inference_mode():
+            z = torch.from_numpy(np.ascontiguousarray(noise, dtype=np.float32))
+            log_probs = (-0.5 * z.square() - self.actor.log_std - 0.5 * float(np.log(2.0 * np.pi))).sum(dim=-1)
+        return log_probs.numpy()
 
     def act(
         self,
