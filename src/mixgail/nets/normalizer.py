@@ -64,8 +64,8 @@ class RunningNormalizer(nn.Module):
 
     def _moments(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
         """``mean`` and ``sqrt(var + eps)`` as ``dtype``, computed once per change of the
-        statistics: a rollout normalises one small batch per env step, and these four tensor
-        ops were a fifth of its policy's time (docs/scaling.md). The key holds each buffer's
+        statistics: a rollout normalises one small batch per env step, and these are four of
+        the tensor ops its controller pays for at every step (docs/scaling.md). The key holds each buffer's
         identity, storage and in-place version counter, so an update, a ``load_state_dict``
         or any in-place edit or reassignment of a buffer recomputes them; the values are the
         same ops on the same inputs, so the result is bit for bit the uncached one."""
