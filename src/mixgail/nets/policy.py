@@ -283,7 +283,7 @@ class Policy(nn.Module):
             with torch.inference_mode():
                 actions = self.actor.mean_net(self._obs_tensor(obs)).numpy()
         else:
-            actions, _ = self.sample(obs, generator)
+            actions, _ = self.sample_with_noise(obs, generator)  # the log-probs are not needed here
         return self.scaler.to_env(actions)
 
     def to_env(self, actions: np.ndarray) -> np.ndarray:

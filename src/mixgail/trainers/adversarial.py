@@ -55,7 +55,6 @@ from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.driver import (
     Attributes,
     ConfigLearner,
-    check_same_config,
     Evaluation,
     GeneratorState,
     GlobalRNG,
@@ -63,6 +62,7 @@ from mixgail.trainers.driver import (
     RunDriver,
     RunPlan,
     StateParts,
+    check_same_config,
     train_or_resume,
     truncate_progress,
 )

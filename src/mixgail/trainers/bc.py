@@ -36,12 +36,12 @@ from mixgail.seeding import seed_everything
 from mixgail.trainers.driver import (
     Attributes,
     ConfigLearner,
-    check_same_config,
     Evaluation,
     GlobalRNG,
     RunDriver,
     RunPlan,
     StateParts,
+    check_same_config,
     train_or_resume,
 )
 from mixgail.trainers.bc_config import BCConfig  # re-exported: defined here first
