@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -43,6 +44,30 @@ def mlp(
     nn.init.zeros_(head.bias)
     layers.append(head)
     return nn.Sequential(*layers)
+
+
+def run_inline(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``net(x)`` for a network built by :func:`mlp`, calling the layers' functions directly:
+    (B, in_dim) -> (B, out_dim), the same kernels on the same tensors, so the same bits.
+
+    For the rollout's per-step forward pass on a handful of rows, where ``nn.Module.__call__``
+    (hooks, ``forward`` lookup) costs about as much as the arithmetic: a controller pays it at
+    every env step (docs/scaling.md). Layers other than Linear and the activations of
+    :data:`ACTIVATIONS` are called as modules.
+    """
+    for layer in net:
+        kind = type(layer)
+        if kind is nn.Linear:
+            x = F.linear(x, layer.weight, layer.bias)
+        elif kind is nn.Tanh:
+            x = torch.tanh(x)
+        elif kind is nn.ReLU and not layer.inplace:
+            x = torch.relu(x)
+        elif kind is nn.ELU and not layer.inplace:
+            x = F.elu(x, layer.alpha)
+        else:
+            x = layer(x)
+    return x
 
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}

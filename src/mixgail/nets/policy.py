@@ -29,7 +29,7 @@ from torch import nn
 from mixgail.checkpoint import load_checkpoint, save_checkpoint
 from mixgail.errors import MixgailError
 from mixgail.nets.actor import GaussianActor
-from mixgail.nets.mlp import activation_by_name
+from mixgail.nets.mlp import activation_by_name, run_inline
 from mixgail.nets.normalizer import RunningNormalizer
 
 POLICY_KIND = "policy"
@@ -219,7 +219,8 @@ class Policy(nn.Module):
         return torch.from_numpy(obs)
 
     def _obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
-        return self.normalizer(self._obs_batch(obs))
+        # ``forward`` directly: the per-step path skips ``Module.__call__`` (docs/scaling.md).
+        return self.normalizer.forward(self._obs_batch(obs))
 
     def sample(
         self, obs: np.ndarray, generator: torch.Generator | None = None
@@ -252,8 +253,7 @@ class Policy(nn.Module):
             noise: (B, act_dim) float32.
         """
         with torch.inference_mode():
-            obs_norm = self._obs_tensor(obs)
-            mean = self.actor.mean_net(obs_norm)
+            mean = run_inline(self.actor.mean_net, self._obs_tensor(obs))
             noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
             actions = mean + self.actor.log_std.exp() * noise
         return actions.numpy(), noise.numpy()
@@ -281,7 +281,7 @@ class Policy(nn.Module):
         """
         if deterministic:
             with torch.inference_mode():
-                actions = self.actor.mean_net(self._obs_tensor(obs)).numpy()
+                actions = run_inline(self.actor.mean_net, self._obs_tensor(obs)).numpy()
         else:
             actions, _ = self.sample_with_noise(obs, generator)  # the log-probs are not needed here
         return self.scaler.to_env(actions)
