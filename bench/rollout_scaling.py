@@ -1,15 +1,20 @@
 """Rollout workers (issue 17): env steps/s of MixGAIL training on Torcs-v0 and Racing-v0 with
 1 and 2 local workers, the learner's own time per env step, and where a cluster saturates.
 
-Three trainers per env live side by side: the learner's own env (0 workers, the default), 1
-worker and 2 workers, all with the env's preset settings (Torcs-v0: 8 sub-envs x 256 steps,
-Racing-v0: 16 x 256) and Table I's data sizes. After a warm-up their iterations are timed
-interleaved (0, 1, 2, 0, 1, 2, ...), because this host is shared and noisy: each round sees
-about the same load. Per configuration:
+Four trainers per env live side by side, with Table I's data sizes: the learner's own env (0
+workers, the default), 1 worker and 2 workers with the env's preset settings (Torcs-v0: 8
+sub-envs x 256 steps, Racing-v0: 16 x 256), and 2 workers with twice the sub-envs for half the
+steps (Torcs-v0: 16 x 128). The last is the same batch per iteration, so the same learner work,
+but each worker steps as many sub-envs as the single worker does; with the preset's sub-envs
+split in two, each worker's fixed cost per batched step (policy forward pass, info dict, loop)
+is paid per half as many env steps (bench/controller_cost.py, docs/scaling.md). After a warm-up
+their iterations are timed interleaved (0, 1, 2, 2', 0, 1, 2, 2', ...), because this host is
+shared and noisy: each round sees about the same load. Per configuration:
 
 - rollout rate: env steps per second of the rollout phase (weights out, collection,
   batches back, concatenation, normaliser update): what the workers parallelise; ``speedup``
-  is the 2-worker rate over the 1-worker rate (target on Torcs-v0: >= 1.7);
+  is the 2-worker rate over the 1-worker rate with the preset's sub-envs (target on Torcs-v0:
+  >= 1.7), ``speedup_doubled_envs`` the same with twice the sub-envs for the 2 workers;
 - training rate: env steps per second of whole iterations (the learner's steps included);
 - learner time per env step: discriminator, rewards (-log D, CoR), TRPO step and critic fits,
   which run in the learner whatever the workers; and the transport per env step (rollout
@@ -54,7 +59,8 @@ from mixgail.trainers.config import AdversarialConfig
 
 EXPERT_PAIRS, NEGATIVE_PAIRS = 6147, 6085  # Table I on Racing-v0 / Torcs-v0 (README)
 LEARNER_PHASES = ("discriminator", "rewards", "policy", "critics")
-WORKERS = (0, 1, 2)
+# name: (rollout workers, sub-envs per preset sub-env, and the rollout's steps divided by the same)
+CONFIGS = {"own_env": (0, 1), "workers_1": (1, 1), "workers_2": (2, 1), "workers_2_doubled_envs": (2, 2)}
 CORES = 64
 
 
@@ -99,15 +105,16 @@ def _tree_cpu() -> dict[str, float]:
     return out
 
 
-def _trainers(env: str, expert, negative) -> dict[int, AdversarialTrainer]:
+def _trainers(env: str, expert, negative) -> dict[str, AdversarialTrainer]:
     preset = DEFAULT_TRAIN[env]
     out = {}
-    for workers in WORKERS:
+    for name, (workers, factor) in CONFIGS.items():
         config = AdversarialConfig(
-            algo="mixgail", env=env, steps=10**12, seed=0, num_envs=preset["num_envs"],
-            rollout_steps=preset["rollout_steps"], eval_every=10**12, eval_episodes=1, rollout_workers=workers,
+            algo="mixgail", env=env, steps=10**12, seed=0, num_envs=preset["num_envs"] * factor,
+            rollout_steps=preset["rollout_steps"] // factor, eval_every=10**12, eval_episodes=1,
+            rollout_workers=workers,
         )  # fmt: skip
-        out[workers] = AdversarialTrainer(config, expert, negative)
+        out[name] = AdversarialTrainer(config, expert, negative)
     return out
 
 
@@ -127,9 +134,10 @@ def measure(env: str, rounds: int, warmup: int) -> dict:
     negative = collect(env, "scripted", NEGATIVE_PAIRS, "negative", seed=1, noise=1.0, num_envs=4,
                        score_reference=False)
     trainers = _trainers(env, expert, negative)
-    steps_per_iteration = trainers[0].config.iteration_steps
-    totals = {w: {"wall": 0.0, "rollout": 0.0, "workers": 0.0, "learner": 0.0} for w in WORKERS}
-    cpu_totals = {w: {"learner": 0.0, "workers": 0.0, "sims": 0.0} for w in WORKERS}
+    steps_per_iteration = trainers["own_env"].config.iteration_steps
+    assert all(t.config.iteration_steps == steps_per_iteration for t in trainers.values())
+    totals = {name: {"wall": 0.0, "rollout": 0.0, "workers": 0.0, "learner": 0.0} for name in CONFIGS}
+    cpu_totals = {name: {"learner": 0.0, "workers": 0.0, "sims": 0.0} for name in CONFIGS}
     load_before = _load()
     try:
         for round_ in range(warmup + rounds):
@@ -154,17 +162,20 @@ def measure(env: str, rounds: int, warmup: int) -> dict:
     load_after = _load()
     steps = rounds * steps_per_iteration
     per = {}
-    for w, t in totals.items():
-        per[w] = {
+    for name, t in totals.items():
+        w = CONFIGS[name][0]
+        per[name] = {
+            "num_envs": trainers[name].config.num_envs,
+            "rollout_steps": trainers[name].config.rollout_steps,
             "rollout_env_steps_per_s": round(steps / t["rollout"]),
             "training_env_steps_per_s": round(steps / t["wall"]),
             "worker_env_steps_per_s": round(steps / t["workers"]) if w else None,
             "learner_us_per_env_step": round(1e6 * t["learner"] / steps, 2),
             "transport_us_per_env_step": round(1e6 * (t["rollout"] - t["workers"]) / steps, 2) if w else None,
             # Without workers the learner's stepping and its own phases share one process.
-            "rollout_cores": _rollout_cores(cpu_totals[w], t) if w else None,
+            "rollout_cores": _rollout_cores(cpu_totals[name], t) if w else None,
         }
-    one, two = per[1], per[2]
+    one, two, doubled = per["workers_1"], per["workers_2"], per["workers_2_doubled_envs"]
     cores = os.cpu_count() or 1
     # The model's parameters: one worker's own rate with a worker's share of the envs (the
     # 1-worker run holds them all), and the learner's serial cost per env step with the
@@ -178,18 +189,19 @@ def measure(env: str, rounds: int, warmup: int) -> dict:
 
     return {
         "env": env,
-        "num_envs": trainers[0].config.num_envs,
-        "rollout_steps": trainers[0].config.rollout_steps,
+        "num_envs": trainers["own_env"].config.num_envs,
+        "rollout_steps": trainers["own_env"].config.rollout_steps,
         "expert_pairs": expert.num_pairs,
         "negative_pairs": negative.num_pairs,
         "rounds": rounds,
         "env_steps_per_config": steps,
-        "own_env": per[0],
-        "workers_1": one,
-        "workers_2": two,
+        **per,
         "speedup": round(two["rollout_env_steps_per_s"] / one["rollout_env_steps_per_s"], 3),
+        "speedup_doubled_envs": round(doubled["rollout_env_steps_per_s"] / one["rollout_env_steps_per_s"], 3),
         "speedup_bound": round(min(2.0, cores / one["rollout_cores"]["total"]), 3),
         "training_speedup": round(two["training_env_steps_per_s"] / one["training_env_steps_per_s"], 3),
+        "training_speedup_doubled_envs": round(
+            doubled["training_env_steps_per_s"] / one["training_env_steps_per_s"], 3),
         "model": {
             "worker_env_steps_per_s": r_w,
             "learner_s_per_env_step": c,
@@ -235,27 +247,37 @@ def main() -> None:
         result["envs"][env] = r
         print(f"{env} ({r['num_envs']} sub-envs x {r['rollout_steps']} steps; load average "
               f"{r['load_avg_before']} -> {r['load_avg_after']}):")
-        for key, label in (("own_env", "own env"), ("workers_1", "1 worker"), ("workers_2", "2 workers")):
+        labels = {"own_env": "own env", "workers_1": "1 worker", "workers_2": "2 workers",
+                  "workers_2_doubled_envs": "2 workers"}
+        for key, label in labels.items():
             p = r[key]
-            print(f"  {label:9s} rollout {p['rollout_env_steps_per_s']:>8,} env steps/s, training "
+            label = f"{label} ({p['num_envs']} x {p['rollout_steps']})"
+            print(f"  {label:20s} rollout {p['rollout_env_steps_per_s']:>8,} env steps/s, training "
                   f"{p['training_env_steps_per_s']:>7,}/s, learner {p['learner_us_per_env_step']:.1f} us/step"
                   + (f", transport {p['transport_us_per_env_step']:.1f} us/step" if p["transport_us_per_env_step"]
                      is not None else ""))
         m = r["model"]
-        for key, label in (("workers_1", "1 worker"), ("workers_2", "2 workers")):
-            c = r[key]["rollout_cores"]
-            print(f"  {label:9s} cores busy in the rollout: {c['total']:.2f} (learner {c['learner']:.2f}, "
+        for key in ("workers_1", "workers_2", "workers_2_doubled_envs"):
+            c, label = r[key]["rollout_cores"], f"{labels[key]} ({r[key]['num_envs']} x {r[key]['rollout_steps']})"
+            print(f"  {label:20s} cores busy in the rollout: {c['total']:.2f} (learner {c['learner']:.2f}, "
                   f"workers {c['workers']:.2f}, simulators {c['sims']:.2f})")
-        print(f"  speedup 2 vs 1 worker: rollout {r['speedup']:.2f}x, training {r['training_speedup']:.2f}x; "
-              f"bound on {os.cpu_count()} cores from the 1-worker rollout's cores: {r['speedup_bound']:.2f}x")
+        print(f"  speedup 2 vs 1 worker, same sub-envs: rollout {r['speedup']:.2f}x, training "
+              f"{r['training_speedup']:.2f}x; bound on {os.cpu_count()} cores from the 1-worker rollout's "
+              f"cores: {r['speedup_bound']:.2f}x")
+        print(f"  speedup 2 vs 1 worker, twice the sub-envs for half the steps (same batch): rollout "
+              f"{r['speedup_doubled_envs']:.2f}x, training {r['training_speedup_doubled_envs']:.2f}x")
         print(f"  model: saturates at {m['saturation_env_steps_per_s']:,} env steps/s (learner-bound), half of it "
               f"at {m['half_saturation_workers']} workers; {CORES} cores: {m[f'env_steps_per_s_at_{CORES}_cores']:,} "
               f"env steps/s, learner {100 * m[f'learner_share_at_{CORES}_cores']:.0f}% of the time")
     torcs = result["envs"].get("mixgail/Torcs-v0", {})
     if "speedup" in torcs:
-        result["meets_target"] = torcs["speedup"] >= result["target_torcs_speedup"]
-        print(f"target 2 workers >= 1.7x one on Torcs-v0: {'met' if result['meets_target'] else 'NOT met'} "
-              f"({torcs['speedup']:.2f}x; load average {torcs['load_avg_before']} -> {torcs['load_avg_after']})")
+        target = result["target_torcs_speedup"]
+        result["meets_target"] = torcs["speedup"] >= target
+        result["meets_target_doubled_envs"] = torcs["speedup_doubled_envs"] >= target
+        for key, what in (("", "the preset's 8 sub-envs"), ("_doubled_envs", "16 sub-envs x 128 steps")):
+            print(f"target 2 workers >= 1.7x one on Torcs-v0 with {what}: "
+                  f"{'met' if result['meets_target' + key] else 'NOT met'} ({torcs['speedup' + key]:.2f}x; "
+                  f"load average {torcs['load_avg_before']} -> {torcs['load_avg_after']})")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
 
