@@ -247,18 +247,18 @@ def main() -> None:
         result["envs"][env] = r
         print(f"{env} ({r['num_envs']} sub-envs x {r['rollout_steps']} steps; load average "
               f"{r['load_avg_before']} -> {r['load_avg_after']}):")
-        labels = {"own_env": "own env", "workers_1": "1 worker", "workers_2": "2 workers",
-                  "workers_2_doubled_envs": "2 workers"}
+        names = {"own_env": "own env", "workers_1": "1 worker", "workers_2": "2 workers",
+                 "workers_2_doubled_envs": "2 workers"}
+        labels = {key: f"{name} ({r[key]['num_envs']} x {r[key]['rollout_steps']})" for key, name in names.items()}
         for key, label in labels.items():
             p = r[key]
-            label = f"{label} ({p['num_envs']} x {p['rollout_steps']})"
             print(f"  {label:20s} rollout {p['rollout_env_steps_per_s']:>8,} env steps/s, training "
                   f"{p['training_env_steps_per_s']:>7,}/s, learner {p['learner_us_per_env_step']:.1f} us/step"
                   + (f", transport {p['transport_us_per_env_step']:.1f} us/step" if p["transport_us_per_env_step"]
                      is not None else ""))
         m = r["model"]
         for key in ("workers_1", "workers_2", "workers_2_doubled_envs"):
-            c, label = r[key]["rollout_cores"], f"{labels[key]} ({r[key]['num_envs']} x {r[key]['rollout_steps']})"
+            c, label = r[key]["rollout_cores"], labels[key]
             print(f"  {label:20s} cores busy in the rollout: {c['total']:.2f} (learner {c['learner']:.2f}, "
                   f"workers {c['workers']:.2f}, simulators {c['sims']:.2f})")
         print(f"  speedup 2 vs 1 worker, same sub-envs: rollout {r['speedup']:.2f}x, training "
@@ -274,7 +274,9 @@ def main() -> None:
         target = result["target_torcs_speedup"]
         result["meets_target"] = torcs["speedup"] >= target
         result["meets_target_doubled_envs"] = torcs["speedup_doubled_envs"] >= target
-        for key, what in (("", "the preset's 8 sub-envs"), ("_doubled_envs", "16 sub-envs x 128 steps")):
+        doubled = torcs["workers_2_doubled_envs"]
+        for key, what in (("", f"the preset's {torcs['num_envs']} sub-envs"),
+                          ("_doubled_envs", f"{doubled['num_envs']} sub-envs x {doubled['rollout_steps']} steps")):
             print(f"target 2 workers >= 1.7x one on Torcs-v0 with {what}: "
                   f"{'met' if result['meets_target' + key] else 'NOT met'} ({torcs['speedup' + key]:.2f}x; "
                   f"load average {torcs['load_avg_before']} -> {torcs['load_avg_after']})")
