@@ -77,6 +77,15 @@ def test_variants_of_one_method_in_their_own_folders_get_their_own_columns(tmp_p
     assert len(report.comparisons) == 2  # each variant against GAIL
 
 
+def test_columns_put_gail_first_and_table_two_ratios_in_the_papers_order(tmp_path: Path) -> None:
+    for label, algo in [("MixGAIL", "mixgail"), ("5:5", "mixgail"), ("GAIL", "gail"), ("8:2", "mixgail"),
+                        ("7:3", "mixgail"), ("BC", "bc")]:
+        _run(tmp_path, label, algo, 0, [0.0, 0.5], folder=label.replace(":", "-"))
+    _run(tmp_path, "7:3", "mixgail", 0, [0.0, 0.5], folder="7-3-paper")  # a second setting's column
+    labels = [s.label for s in build_report(tmp_path).summaries]
+    assert labels == ["GAIL", "8:2", "7:3 (7-3)", "7:3 (7-3-paper)", "5:5", "BC", "MixGAIL"]
+
+
 def test_a_run_cut_short_is_counted_to_its_own_end(tmp_path: Path) -> None:
     _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.8, 0.9])  # ran its 3,000 steps, never hit
     cut = _run(tmp_path, "GAIL", "gail", 1, [0.0, 0.4])  # stopped after 1,000 of 3,000

@@ -20,6 +20,7 @@ import io
 import json
 import math
 import os
+import re
 from collections import defaultdict
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -202,6 +203,17 @@ def _is_expert_run(config_path: Path) -> bool:
         return False
 
 
+_RATIO_LABEL = re.compile(r"(\d+):(\d+)")
+
+
+def _column_key(label: str, algo: str) -> tuple:
+    """Where a method's column goes: GAIL first, then Table II's expert:negative ratios in the
+    paper's order (the larger expert share first: 8:2, 7:3, 5:5), then the rest by label."""
+    ratio = _RATIO_LABEL.match(label)
+    share = -int(ratio[1]) / (int(ratio[1]) + int(ratio[2])) if ratio and int(ratio[1]) + int(ratio[2]) else 0.0
+    return (algo != "gail", ratio is None, share, label)
+
+
 def _fmt_steps(t: float | None, budget: float) -> str:
     if t is None or not math.isfinite(t):
         return f"> {budget:,.0f}"
@@ -233,7 +245,7 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
     by_label: dict[str, list[Run]] = defaultdict(list)
     for run in _distinct_labels(runs, root):
         by_label[run.label].append(run)
-    order = sorted(by_label, key=lambda lab: (by_label[lab][0].algo != "gail", lab))
+    order = sorted(by_label, key=lambda lab: _column_key(lab, by_label[lab][0].algo))
     summaries = [
         summarise_method(lab, [(r.steps, r.scaled) for r in sorted(by_label[lab], key=lambda r: r.seed)], threshold)
         for lab in order
