@@ -84,6 +84,7 @@ def test_columns_put_gail_first_and_table_two_ratios_in_the_papers_order(tmp_pat
     _run(tmp_path, "7:3", "mixgail", 0, [0.0, 0.5], folder="7-3-paper")  # a second setting's column
     labels = [s.label for s in build_report(tmp_path).summaries]
     assert labels == ["GAIL", "8:2", "7:3 (7-3)", "7:3 (7-3-paper)", "5:5", "BC", "MixGAIL"]
+    assert list(build_report(tmp_path).runs) == labels  # the plots draw them in the same order
 
 
 def test_a_run_cut_short_is_counted_to_its_own_end(tmp_path: Path) -> None:

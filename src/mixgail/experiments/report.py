@@ -293,7 +293,8 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
                     ),
                 }
             )
-    return Report(summaries, comparisons, warnings, dict(by_label), short, statistics)
+    runs_in_order = {lab: by_label[lab] for lab in order}  # the plots' legends follow the table's columns
+    return Report(summaries, comparisons, warnings, runs_in_order, short, statistics)
 
 
 def _bound(median: float, baseline_median: float) -> str:
