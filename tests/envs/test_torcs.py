@@ -64,6 +64,18 @@ def test_config_rejects_bad_values():
         TorcsConfig(fuel=float("nan"))
 
 
+def test_an_unknown_option_is_named_with_the_ones_each_env_takes():
+    from mixgail.envs.torcs.vector import TorcsVectorEnv
+
+    # Checked before TORCS is looked for, so the message is the same without it installed.
+    with pytest.raises(MixgailError, match=r"unknown option\(s\) 'trak'; it takes render_mode, .*\bplacement, track, car"):
+        gym.make("mixgail/Torcs-v0", trak="g-track-1")
+    # The single env's placement options are not the vector env's: it names its own (cpus, pin).
+    with pytest.raises(MixgailError, match=r"unknown option\(s\) 'cpu', 'placement'; it takes num_envs, .*\bpin, cpus\b") as exc:
+        TorcsVectorEnv(num_envs=2, cpu=1, placement=False)
+    assert "\n" not in str(exc.value)
+
+
 def test_missing_torcs_names_the_apt_packages(monkeypatch):
     from mixgail.envs.torcs import install
 

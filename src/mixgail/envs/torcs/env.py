@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import math
 import os
 from typing import Any
@@ -28,12 +30,20 @@ TRUNCATING_ENDS = frozenset({P.END_TORCS, P.END_FAILURE})
 lost TORCS process): ``truncated``, so learners bootstrap from the last observation."""
 
 
-def make_config(config: dict[str, Any]) -> tuple[TorcsConfig, str]:
-    """A validated :class:`TorcsConfig` and the track's category.
+def make_config(config: dict[str, Any], owner: type | None = None) -> tuple[TorcsConfig, str]:
+    """A validated :class:`TorcsConfig` and the track's category. ``owner``'s own keyword
+    arguments (its ``__init__``'s) are named beside the config's fields when a key is unknown.
 
     Raises:
-        MixgailError: bad parameters, TORCS not installed, unknown track or car.
+        MixgailError: an unknown key, bad parameters, TORCS not installed, unknown track or car.
     """
+    unknown = sorted(set(config) - {f.name for f in dataclasses.fields(TorcsConfig)})
+    if unknown:
+        named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        own = [] if owner is None else [name for name, param in inspect.signature(owner).parameters.items()
+                                        if param.kind in named]
+        known = ", ".join(own + [f.name for f in dataclasses.fields(TorcsConfig)])
+        raise MixgailError(f"Torcs-v0: unknown option(s) {', '.join(map(repr, unknown))}; it takes {known}")
     try:
         cfg = TorcsConfig(**config)
     except TypeError as exc:
@@ -163,7 +173,7 @@ class TorcsEnv(gym.Env):
                                               or max_episode_steps < 1):
             raise MixgailError(f"max_episode_steps must be an int >= 1 or None, got "
                                f"{max_episode_steps!r}")
-        self.config, category = make_config(config)
+        self.config, category = make_config(config, type(self))
         self.render_mode = render_mode
         self._render_dir: str | None = None
         if render_mode == "rgb_array" and track_dump is None:  # the top view needs the track's segments

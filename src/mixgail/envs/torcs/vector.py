@@ -104,7 +104,7 @@ class TorcsVectorEnv(VectorEnv):
                                               or max_episode_steps < 1):
             raise MixgailError(f"max_episode_steps must be an int >= 1 or None, got "
                                f"{max_episode_steps!r}")
-        self.config, category = make_config(config)
+        self.config, category = make_config(config, type(self))
         paths = find_torcs()
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
