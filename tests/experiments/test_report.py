@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mixgail.cli import main
-from mixgail.experiments.report import build_report, render_markdown, write_report
+from mixgail.experiments.report import build_report, render_csv, render_markdown, write_report
 
 
 def _run(root: Path, label: str, algo: str, seed: int, curve: list[float], steps: int = 1000,
@@ -85,6 +85,22 @@ def test_columns_put_gail_first_and_table_two_ratios_in_the_papers_order(tmp_pat
     labels = [s.label for s in build_report(tmp_path).summaries]
     assert labels == ["GAIL", "8:2", "7:3 (7-3)", "7:3 (7-3-paper)", "5:5", "BC", "MixGAIL"]
     assert list(build_report(tmp_path).runs) == labels  # the plots draw them in the same order
+
+
+def test_each_seeds_best_evaluation_is_set_beside_its_last(tmp_path: Path) -> None:
+    _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.9, 0.2])  # reached a drive at 1,000 steps and lost it
+    table = render_markdown(build_report(tmp_path))
+    assert "| GAIL | 0 | 0.900 | 1,000 | 0.200 |" in table and "laps" not in table
+    # A racing env's progress (eval/progress_mean, in laps) gets two columns more.
+    d = _run(tmp_path, "MixGAIL", "mixgail", 0, [0.0, 0.5, 0.7])
+    rows = (d / "progress.csv").read_text().splitlines()
+    laps = iter(["0.1", "", "1.25", "", "1.5", ""])
+    (d / "progress.csv").write_text("\n".join([rows[0] + ",eval/progress_mean"] + [f"{r},{next(laps)}" for r in rows[1:]]) + "\n")
+    report = build_report(tmp_path)
+    table = render_markdown(report)
+    assert "| MixGAIL | 0 | 0.700 | 2,000 | 0.700 | 1.50 | 1.50 |" in table
+    assert "| GAIL | 0 | 0.900 | 1,000 | 0.200 |  |  |" in table  # a run without progress leaves them empty
+    assert render_csv(report).splitlines()[1].endswith(",0.900000")  # seed_best_scores
 
 
 def test_a_run_cut_short_is_counted_to_its_own_end(tmp_path: Path) -> None:

@@ -8,9 +8,10 @@ episodes (``eval_seeds`` in config.json) are not comparable, and the report refu
 
 Writes into DIR: ``table.md`` (the Table I-III columns, per-seed statistics, the IQM of the
 final score and of the area under the curve with stratified-bootstrap CIs, the probability
-of improvement over GAIL, and the hitting-time comparison), ``table.csv``, ``curves.png``
-(mean and 95% bootstrap CI of the mean), ``profile.png`` (performance profiles of the final
-score) and ``report.json`` (the title, so a later ``mixgail report DIR`` keeps it).
+of improvement over GAIL, the hitting-time comparison, and each seed's best evaluation beside
+its last), ``table.csv``, ``curves.png`` (mean and 95% bootstrap CI of the mean),
+``profile.png`` (performance profiles of the final score) and ``report.json`` (the title, so a
+later ``mixgail report DIR`` keeps it).
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ from mixgail.experiments.statistics import (
     probability_of_improvement_estimate,
 )
 
+_LAPS_COLUMN = "eval/progress_mean"
+"""progress.csv's column of the evaluation episodes' mean distance driven, in laps (the racing
+envs' ``progress`` info at each episode's end)."""
+
 REPORT_META = "report.json"
 """Written next to table.md: the report's title (kept by later ``mixgail report`` calls)."""
 
@@ -66,6 +71,14 @@ class Run:
     """(K,) env steps of the evaluations."""
     scaled: np.ndarray
     """(K,) scaled performance at those steps."""
+    laps: np.ndarray | None = None
+    """(K,) the evaluation episodes' mean distance driven, in laps (``eval/progress_mean``), or
+    None where the env reports no progress."""
+
+    @property
+    def best(self) -> int:
+        """Index of the run's best evaluation (the first, on a tie)."""
+        return int(np.argmax(self.scaled))
 
     @property
     def final(self) -> float:
@@ -96,15 +109,17 @@ def read_run(path: Path) -> Run:
         raise MixgailError(f"{path}: progress.csv is corrupt ({exc})") from None
     if not rows or "env_steps" not in rows[0] or "scaled_performance" not in rows[0]:
         raise MixgailError(f"{path}: progress.csv has no env_steps / scaled_performance columns")
-    steps, scaled = [], []
+    steps, scaled, laps = [], [], []
     for line, row in enumerate(rows, start=2):
         try:
             step, value = float(row["env_steps"]), float(row["scaled_performance"] or "nan")
+            lap = float(row.get(_LAPS_COLUMN) or "nan")
         except (TypeError, ValueError):
             raise MixgailError(f"{path}: progress.csv line {line} is corrupt") from None
         if math.isfinite(value):
             steps.append(step)
             scaled.append(value)
+            laps.append(lap)
     if not steps:
         raise MixgailError(f"{path}: progress.csv has no evaluation yet")
     return Run(
@@ -118,6 +133,7 @@ def read_run(path: Path) -> Run:
         eval_seeds=tuple(int(x) for x in config["eval_seeds"]) if isinstance(config.get("eval_seeds"), list) else None,
         steps=np.asarray(steps),
         scaled=np.asarray(scaled),
+        laps=np.asarray(laps) if np.isfinite(laps).any() else None,
     )
 
 
@@ -381,11 +397,35 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
                 f"- {c['method']} vs {c['baseline']}: hitting-time ratio (median / median) "
                 f"{_ratio_text(c)}; P({c['method']} hits before {c['baseline']}) = {c['p_beats']:.2f}"
             )
+    out += _peak_and_final(report)
     if report.warnings:
         out += ["", "Runs left out:", ""] + [f"- {w}" for w in report.warnings]
     if report.short_runs:
         out += ["", "Runs cut short:", ""] + [f"- {w}" for w in report.short_runs]
     return "\n".join(out) + "\n"
+
+
+def _peak_and_final(report: Report) -> list[str]:
+    """The per-seed table of each run's best evaluation against its last: a last far below the
+    best is a policy that reached a drive and lost it, which the seed-averaged curve hides."""
+    runs = [r for rs in report.runs.values() for r in rs]
+    with_laps = any(r.laps is not None for r in runs)
+    laps = lambda r, k: "" if r.laps is None or not math.isfinite(r.laps[k]) else f"{r.laps[k]:.2f}"  # noqa: E731
+    out = ["", "## Best and last evaluation, per seed", "",
+           "Each run's best evaluation (scaled performance, at env step) and its last"
+           + ("; laps: the evaluation episodes' mean distance driven, in laps" if with_laps else "") + ".", ""]
+    if with_laps:
+        out += ["| method | seed | best | at env step | last | laps at best | laps at last |", "|---|---|---|---|---|---|---|"]
+    else:
+        out += ["| method | seed | best | at env step | last |", "|---|---|---|---|---|"]
+    for label, rs in report.runs.items():
+        for r in rs:
+            k = r.best
+            cells = [label, str(r.seed), f"{r.scaled[k]:.3f}", f"{r.steps[k]:,.0f}", f"{r.final:.3f}"]
+            if with_laps:
+                cells += [laps(r, k), laps(r, -1)]
+            out.append("| " + " | ".join(cells) + " |")
+    return out
 
 
 def render_csv(report: Report) -> str:
@@ -397,7 +437,7 @@ def render_csv(report: Report) -> str:
          "median_hitting_time", "median_ci_low", "median_ci_high", "seed_hitting_times",
          "iqm_final", "iqm_final_low", "iqm_final_high", "iqm_auc", "iqm_auc_low", "iqm_auc_high",
          "poi_final", "poi_final_low", "poi_final_high", "poi_auc", "poi_auc_low", "poi_auc_high",
-         "seed_final_scores", "seed_auc"]
+         "seed_final_scores", "seed_auc", "seed_best_scores"]
     )
     for m in report.summaries:
         st = report.statistics.get(m.label, {})
@@ -412,7 +452,8 @@ def render_csv(report: Report) -> str:
             [m.label, m.seeds, f"{m.budget:.0f}", "" if m.hitting_time is None else f"{m.hitting_time:.0f}",
              f"{m.max_reward:.6f}", f"{m.final_reward:.6f}", m.reached, m.median_hitting_time,
              m.median_interval[0], m.median_interval[1], ";".join(str(t) for t in m.seed_hitting_times),
-             *cells, ";".join(f"{r.final:.6f}" for r in runs), ";".join(f"{r.auc:.6f}" for r in runs)]
+             *cells, ";".join(f"{r.final:.6f}" for r in runs), ";".join(f"{r.auc:.6f}" for r in runs),
+             ";".join(f"{r.scaled[r.best]:.6f}" for r in runs)]
         )
     return buf.getvalue()
 
