@@ -14,7 +14,7 @@ from mixgail.experiments import presets
 from mixgail.experiments.presets import make_preset
 from mixgail.experiments.report import build_report
 from mixgail.experiments.settings import parse_grid
-from mixgail.experiments.tuning import grid_points, load_tuned, point_name, run_tuning
+from mixgail.experiments.tuning import check_grid, grid_points, load_tuned, point_name, run_tuning
 from mixgail.trainers.config import PAPER_SETTINGS
 
 ENV = "mixgail/RCCar-v0"
@@ -73,6 +73,16 @@ def test_parse_grid_types_every_value() -> None:
 def test_bad_grids_are_one_line_errors(items, message) -> None:
     with pytest.raises(MixgailError, match=message.replace("(", r"\(").replace(")", r"\)").replace(".", r"\.")):
         parse_grid(items, make_preset("matrix", ENV))
+
+
+def test_the_grid_refuses_what_set_refuses_and_no_more() -> None:
+    # Table II's ratios all decay eta (GAIL does not read it): one value for every run, so it may
+    # be searched, as it may be --set; the matrix's CoR offsets tell its methods apart.
+    check_grid(make_preset("table2", ENV), {"eta_schedule": ["constant", "exponential"]}, {})
+    with pytest.raises(MixgailError, match="--grid cor_offset: the preset's methods differ in it"):
+        check_grid(make_preset("matrix", ENV), {"cor_offset": [0.0, 0.5]}, {})
+    with pytest.raises(MixgailError, match="--grid eta_schedule: also given by --set"):
+        check_grid(make_preset("table2", ENV), {"eta_schedule": ["constant"]}, {"eta_schedule": "constant"})
 
 
 @pytest.fixture(scope="module")

@@ -32,13 +32,13 @@ def _key(key: str, option: str, preset: Preset) -> str:
         raise MixgailError(f"{option} {key}: unknown setting; known: {known}")
     if key in SET_BY_EXPERIMENT:
         raise MixgailError(f"{option} {key}: set by {SET_BY_EXPERIMENT[key]}, not by {option}")
-    if len(_values_read(preset, key)) > 1:
+    if len(values_read(preset, key)) > 1:
         raise MixgailError(f"{option} {key}: the preset's methods differ in it, so one value for all would "
                            f"erase the comparison")
     return key
 
 
-def _values_read(preset: Preset, key: str) -> set[str]:
+def values_read(preset: Preset, key: str) -> set[str]:
     """The distinct values of ``key`` among the preset's methods that read it (a method's own
     override, else its default), as JSON. One value (Table II's ratios all decay eta; GAIL does
     not read eta) means a --set of it for every run compares the same methods, with another value.

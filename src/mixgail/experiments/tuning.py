@@ -33,6 +33,7 @@ from mixgail.errors import MixgailError
 from mixgail.experiments.presets import Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.runner import check_existing_runs, make_specs, planned_data, prepare_data
+from mixgail.experiments.settings import values_read
 from mixgail.experiments.sweep import RunResult, run_sweep
 
 TUNING_FILE = "tuning.json"
@@ -67,10 +68,11 @@ def point_name(point: dict[str, Any]) -> str:
 
 
 def check_grid(preset: Preset, grid: dict[str, Sequence[Any]], overrides: dict[str, Any]) -> None:
-    """Refuse a grid key that tells the preset's methods apart or that ``--set`` also gives."""
-    per_method = {key for method in preset.methods for key in method.overrides}
+    """Refuse a grid key that tells the preset's methods apart or that ``--set`` also gives: the
+    rule of ``--set`` (:func:`mixgail.experiments.settings.values_read`), so a key every method
+    that reads it sets alike (Table II's eta schedule) is searched as it can be set."""
     for key in grid:
-        if key in per_method:
+        if len(values_read(preset, key)) > 1:
             raise MixgailError(f"--grid {key}: the preset's methods differ in it (it is what tells them apart), "
                                "so it is not tuned")
         if key in overrides:
