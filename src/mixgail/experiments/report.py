@@ -408,23 +408,21 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
 def _peak_and_final(report: Report) -> list[str]:
     """The per-seed table of each run's best evaluation against its last: a last far below the
     best is a policy that reached a drive and lost it, which the seed-averaged curve hides."""
-    runs = [r for rs in report.runs.values() for r in rs]
-    with_laps = any(r.laps is not None for r in runs)
-    laps = lambda r, k: "" if r.laps is None or not math.isfinite(r.laps[k]) else f"{r.laps[k]:.2f}"  # noqa: E731
+    with_laps = any(r.laps is not None for rs in report.runs.values() for r in rs)
+
+    def laps(r: Run, k: int) -> str:
+        return "" if r.laps is None or not math.isfinite(r.laps[k]) else f"{r.laps[k]:.2f}"
+
+    columns = ["method", "seed", "best", "at env step", "last"] + (["laps at best", "laps at last"] if with_laps else [])
     out = ["", "## Best and last evaluation, per seed", "",
            "Each run's best evaluation (scaled performance, at env step) and its last"
-           + ("; laps: the evaluation episodes' mean distance driven, in laps" if with_laps else "") + ".", ""]
-    if with_laps:
-        out += ["| method | seed | best | at env step | last | laps at best | laps at last |", "|---|---|---|---|---|---|---|"]
-    else:
-        out += ["| method | seed | best | at env step | last |", "|---|---|---|---|---|"]
+           + ("; laps: the evaluation episodes' mean distance driven, in laps" if with_laps else "") + ".", "",
+           "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for label, rs in report.runs.items():
         for r in rs:
             k = r.best
             cells = [label, str(r.seed), f"{r.scaled[k]:.3f}", f"{r.steps[k]:,.0f}", f"{r.final:.3f}"]
-            if with_laps:
-                cells += [laps(r, k), laps(r, -1)]
-            out.append("| " + " | ".join(cells) + " |")
+            out.append("| " + " | ".join(cells + ([laps(r, k), laps(r, -1)] if with_laps else [])) + " |")
     return out
 
 
