@@ -49,6 +49,7 @@ from mixgail.experiments.statistics import (
     iqm_estimate,
     probability_of_improvement_estimate,
 )
+from mixgail.experiments.twins import TWIN_FILE
 
 _LAPS_COLUMN = "eval/progress_mean"
 """progress.csv's column of the evaluation episodes' mean distance driven, in laps (the racing
@@ -328,6 +329,21 @@ class Report:
         """Whether any method's seed-averaged curve passed :data:`LEARNED` of the expert."""
         return any(m.max_reward >= LEARNED for m in self.summaries)
 
+    @property
+    def twins(self) -> dict[str, str]:
+        """{column: the column whose runs it copies}: columns whose runs are copies of another
+        column's identical runs (``twin_of.json``, mixgail/experiments/twins.py)."""
+        found = {}
+        for label, runs in self.runs.items():
+            for run in runs:
+                try:
+                    note = json.loads((run.path / TWIN_FILE).read_text())
+                except (OSError, ValueError):
+                    continue
+                if isinstance(note, dict):
+                    found[label] = str(note.get("label", ""))
+        return found
+
     def search_budget(self, label: str) -> int | None:
         """A column's search budget in env steps (None: not recorded)."""
         return None if self.ledger is None else self.ledger.budget(label)
@@ -458,6 +474,9 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
         *([] if report.learned else [
             f"**No method learned within the budget**: no method's seed-averaged curve reaches {LEARNED:g} of the "
             "expert, so the comparisons below rank nothing.", ""]),
+        *[f"{twin}'s runs are copies of {source}'s: the same settings, data and seeds, so the same runs, "
+          "trained once (twin_of.json in each run)." for twin, source in report.twins.items()],
+        *([""] if report.twins else []),
         f"Scaled performance = {scaling}; {protocol}. Hitting time (H.T.): first env step at which scaled "
         f"performance reaches {threshold:g}; \"> N\" means never within the budget N.",
         "",

@@ -23,6 +23,7 @@ from mixgail.experiments.searches import SearchEntry, column_entries, merge_ledg
 from mixgail.experiments.stage import DEV, Draw, check_stage, claim_stage
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
+from mixgail.experiments.twins import fill_twins, split_twins
 from mixgail.trainers.config import LEGACY_DEFAULTS, AdversarialConfig
 
 RECORDED_ONLY = ("eval_seeds", "score_reference")
@@ -206,7 +207,12 @@ def run_experiment(
     n = len(preset.methods)
     log(f"{len(specs)} runs ({n} method{'s' if n != 1 else ''} x {seeds} seeds, {preset.steps:,} env steps each) "
         f"on the {backend} backend")
-    results = run_sweep(specs, backend=backend, workers=workers, address=address, show_progress=show_progress, log=log)
+    train, copies = split_twins(specs)
+    for source, twin in copies:
+        log(f"{twin.run_dir}: the same run as {source.run_dir} (same config but the label); copied once it finishes")
+    results = run_sweep(train, backend=backend, workers=workers, address=address, show_progress=show_progress, log=log)
+    for run_dir in fill_twins(copies):
+        results.append(RunResult(run_dir, "failed", message="the run it copies did not finish"))
     failed = [r for r in results if r.status == "failed"]
     for r in failed:
         log(f"FAILED {r.run_dir}: {r.message}")
