@@ -144,7 +144,7 @@ def line_env() -> Iterator[str]:
 # --------------------------------------------------------------------- the recipe, run once
 def test_a_new_env_is_found_by_id_presets_and_tables(line_env: str) -> None:
     from mixgail.experiments import presets
-    from mixgail.experiments.datasets import expert_source
+    from mixgail.experiments.datasets import default_expert_source
     from mixgail.trainers.rl import EXPERT_PRESETS, ExpertConfig
 
     assert line_env in mixgail_env_ids() and resolve_env_id("Line-v0") == line_env
@@ -155,7 +155,7 @@ def test_a_new_env_is_found_by_id_presets_and_tables(line_env: str) -> None:
     assert line_env not in presets.EXPERT_TRAIN_STEPS  # it has a driver: no PPO expert
     assert EXPERT_PRESETS["Line-v0"] == {"num_envs": 3}
     assert ExpertConfig.for_env("Line-v0").num_envs == 3  # either spelling of the id
-    assert expert_source(line_env, data_dir=None, log=lambda line: None) == "scripted"
+    assert default_expert_source(line_env) == "scripted"
 
 
 def test_a_new_env_gets_its_scripted_driver_everywhere(line_env: str) -> None:

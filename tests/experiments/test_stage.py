@@ -3,6 +3,7 @@ are, the committed protocol that plans the test runs, and the search ledger besi
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 from pathlib import Path
@@ -135,6 +136,7 @@ def test_the_protocol_plans_the_test_runs_and_must_be_committed(tmp_path) -> Non
         ((make_preset("table1", ENV, steps=256), Draw("test", 0), 1), "runs the preset 'matrix', not 'table1'"),
         ((make_preset("matrix", "mixgail/Racing-v0", steps=256), Draw("test", 0), 1), "a dev env of the protocol"),
         ((make_preset("matrix", "Pendulum-v1", steps=256), Draw("test", 0), 1), "not one of its test envs"),
+        ((dataclasses.replace(preset, expert_source="ppo"), Draw("test", 0), 1), "not 'ppo'"),
     ]:
         with pytest.raises(MixgailError, match=message):
             plan.check_run(*args)

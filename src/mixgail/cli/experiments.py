@@ -85,6 +85,7 @@ def experiment(
     stage: str = typer.Option("dev", "--stage", help="dev (runs that make choices) | test (runs that judge them: fresh data, training seeds and evaluation episodes; needs --protocol). docs/evaluation.md, Stages."),
     draw: int = typer.Option(0, "--draw", help="The data draw (0-4) of the stage: other seeds for the expert, the negatives' PPO run and their collection."),
     protocol: Path = typer.Option(None, "--protocol", help="--stage test: the committed protocol file (docs/results/protocol.json) that plans this run."),
+    expert_source: str = typer.Option("auto", "--expert-source", help="What makes the expert data: auto (the env's default: the scripted driver on RCCar-v0 and Racing-v0, a PPO expert trained on the true reward on Torcs-v0 and every other env) | scripted | ppo | PATH (a policy checkpoint of this env)."),
     quiet: bool = quiet_option(),
 ) -> None:
     """Run one of the paper's tables (or the evidence matrix) as a sweep and write its report."""
@@ -104,7 +105,13 @@ def experiment(
         raise MixgailError("--stage test needs --protocol FILE: the committed protocol that plans the test runs")
     if stage != "test" and protocol is not None:
         raise MixgailError("--protocol applies to --stage test only")
+    from dataclasses import replace
+
+    from mixgail.experiments.datasets import resolve_expert_source
+
     chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
+    resolve_expert_source(chosen.env, expert_source)  # an unknown value or another env's policy: refused now
+    chosen = replace(chosen, expert_source=expert_source)
     if paper and preset in ("matrix", "verdict"):
         raise MixgailError(f"--paper does not apply to the {preset}: it already has a column with the paper's settings")
     if tuned is not None:
@@ -154,6 +161,7 @@ def tune(
     pairs: int = typer.Option(0, "--pairs", help="GAIL's expert pairs, the base every data size scales from (default: the env's)."),
     settings: list[str] = typer.Option([], "--set", help="KEY=VALUE: a setting shared by every run; repeatable."),
     force: bool = typer.Option(False, "--force", help="Delete and rerun the runs in --out made with other settings."),
+    expert_source: str = typer.Option("auto", "--expert-source", help="What makes the expert data on every --env: auto (each env's default) | scripted | ppo | PATH (a policy checkpoint; one --env)."),
     quiet: bool = quiet_option(),
 ) -> None:
     """The same search for every method of a preset: each grid point runs every method with the
@@ -170,7 +178,14 @@ def tune(
     check_output(out, "directory")
     if preset == "verdict":
         raise MixgailError("the verdict is not tuned itself: its tuned columns take the choices of mixgail tune matrix")
+    from dataclasses import replace
+
+    from mixgail.experiments.datasets import resolve_expert_source
+
     per_env = [make_preset(preset, resolve_env_id(e), steps or None, pairs=pairs or None) for e in envs]
+    for one in per_env:
+        resolve_expert_source(one.env, expert_source)  # refused now, before anything is written
+    per_env = [replace(one, expert_source=expert_source) for one in per_env]
     if methods:
         from mixgail.experiments.presets import select_methods
 

@@ -77,8 +77,14 @@ def register_envs() -> None:
             # out and leaves the track at g-track-1's first hard corner every time (return ~150k
             # at 1-2M steps). 0.998 (~10 s) brakes for it: full 5,000-step episodes at 86-90% of
             # the scripted driver's return from 0.9M steps. 8 TORCS processes per run.
+            # The best checkpoint is chosen over 20 episodes (each starts with its own grid
+            # offset noise), so that one lucky evaluation does not pick it.
             expert_preset={"num_envs": 8, "rollout_steps": 256, "gamma": 0.998,
-                           "eval_every": 100_000},
+                           "eval_every": 100_000, "eval_episodes": 20},
+            # The paper's TORCS expert is PPO on the observation the imitator sees; the scripted
+            # driver also reads the curvature and friction ahead (docs/torcs.md, "Which expert").
+            expert_source="ppo",
+            expert_train_steps=2_000_000,
             negative_train_steps=300_000,
             max_eval_batch=10,  # each sub-env is a simulator process
         ),

@@ -46,6 +46,11 @@ class EnvProfile:
     """The scripted driver's factory, ``"module:attribute"`` (imported when first used, as
     Gymnasium's entry points) or a callable ``(env, *, noise, speed_scale, seed) -> driver``;
     None: no scripted driver, so the experiments train a PPO expert for the expert data."""
+    expert_source: str | None = None
+    """What makes the experiments' expert data by default: ``"scripted"`` (the scripted
+    driver), ``"ppo"`` (a PPO expert trained on the true reward, as the paper's TORCS expert) or
+    None: the scripted driver where there is one, otherwise PPO (``--expert-source`` chooses
+    per experiment, mixgail/experiments/datasets.py)."""
     base_pairs: int | None = None
     """The GAIL expert-pair count this env plays the role of; every data size of a preset
     table scales from it (None: 4,510, the paper's RC car count)."""
@@ -70,6 +75,11 @@ class EnvProfile:
     """Most sub-envs stepped at once in an evaluation (None: 16)."""
 
     def __post_init__(self) -> None:
+        if self.expert_source not in (None, "scripted", "ppo"):
+            raise ValueError(f"{self.env_id}: profile field expert_source must be 'scripted', 'ppo' or None, "
+                             f"got {self.expert_source!r}")
+        if self.expert_source == "scripted" and self.scripted_driver is None:
+            raise ValueError(f"{self.env_id}: profile field expert_source is 'scripted' but it names no scripted_driver")
         # Counts are positive when set, so a consumer's ``value or default`` reads None only.
         for name in ("base_pairs", "default_steps", "expert_train_steps", "negative_train_steps",
                      "max_eval_batch"):

@@ -1,9 +1,10 @@
 """The demonstration data of an experiment, made once and shared by all its runs.
 
-- Expert data: the env's scripted driver (the stand-in for the paper's human driver and PPO
-  expert) for the envs whose profile names one (the built-in envs); for any other env a PPO
-  expert trained on the true reward (the profile's ``expert_train_steps``; its best-evaluated
-  policy, driven deterministically), as the paper's TORCS expert.
+- Expert data: the env's scripted driver (the stand-in for the paper's human driver) for the
+  built-in RC car and racing envs; a PPO expert trained on the true reward (the profile's
+  ``expert_train_steps``; its best-evaluated policy, driven deterministically), as the paper's
+  TORCS expert, for Torcs-v0 and any env without a scripted driver (the profile's
+  ``expert_source``). ``--expert-source scripted | ppo | CHECKPOINT`` chooses otherwise.
 - Negative data, as the paper makes it: drives of an *under-trained* policy that fail. A
   short PPO run on the true reward writes checkpoints; each is evaluated, and the one that
   gets furthest while still failing in most episodes is kept (it fails where the task is
@@ -57,20 +58,120 @@ def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, polic
     return path
 
 
+EXPERT_SOURCES = ("auto", "scripted", "ppo")
+"""``--expert-source``'s named values; a path to a policy checkpoint (``.pt``) is the fourth kind."""
+SOURCE_RECORD = "expert_source.json"
+"""In an experiment's data directory: what made its expert data (so that another source is refused)."""
+
+
+def default_expert_source(env: str) -> str:
+    """The env profile's expert source: ``scripted`` or ``ppo`` (mixgail/envs/profiles.py)."""
+    profile = env_profile(env)
+    return profile.expert_source or ("scripted" if profile.scripted_driver is not None else "ppo")
+
+
+def resolve_expert_source(env: str, choice: str = "auto") -> str:
+    """``choice`` as ``expert_source`` takes it: ``scripted``, ``ppo`` or the path of a policy
+    checkpoint of ``env`` (checked now: it loads with weights only and was trained on ``env``).
+
+    Raises:
+        MixgailError: an unknown value, ``scripted`` on an env without a scripted driver, a
+            missing file, or a checkpoint that is not a policy of ``env``.
+    """
+    choice = str(choice or "auto")
+    if choice == "auto":
+        return default_expert_source(env)
+    if choice == "scripted":
+        if env_profile(env).scripted_driver is None:
+            raise MixgailError(f"--expert-source scripted: {env} has no scripted driver; choose ppo or a policy checkpoint")
+        return choice
+    if choice == "ppo":
+        return choice
+    path = Path(choice)
+    if path.suffix != ".pt" and not path.exists():
+        raise MixgailError(f"unknown --expert-source {choice!r}; choose {', '.join(EXPERT_SOURCES)} or a policy "
+                           "checkpoint (.pt)")
+    if not path.is_file():
+        raise MixgailError(f"--expert-source {choice}: no such file")
+    from mixgail.nets.policy import Policy
+
+    Policy.load(path, env_id=env)  # a one-line error for another env's policy or another kind of file
+    return str(path)
+
+
+def _source_record(source: str) -> dict:
+    if source in ("scripted", "ppo"):
+        return {"source": source}
+    return {"source": "checkpoint", "policy": source, "sha256": _sha256(Path(source))}
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _recorded_source(data_dir: Path, env: str) -> dict | None:
+    """What made ``data_dir``'s expert data: its record, or for a directory made before records
+    existed, what the code of the time used (PPO where it trained one, else the scripted driver)."""
+    record = data_dir / SOURCE_RECORD
+    if record.exists():
+        try:
+            data = json.loads(record.read_text())
+        except ValueError as exc:
+            raise MixgailError(f"{record} is not valid JSON ({exc}); restore it or use another --out") from None
+        if not isinstance(data, dict) or "source" not in data:
+            raise MixgailError(f"{record} names no expert source; restore it or use another --out")
+        return data
+    if (data_dir / "expert_ppo").exists():
+        return {"source": "ppo"}
+    if any(data_dir.glob("expert_*")):
+        return {"source": "scripted" if env_profile(env).scripted_driver is not None else "ppo"}
+    return None
+
+
+def _describe_source(record: dict) -> str:
+    return f"the policy {record.get('policy')}" if record["source"] == "checkpoint" else f"the {record['source']} expert"
+
+
+def check_expert_source(data_dir: Path, env: str, source: str) -> None:
+    """Refuse a data directory whose expert data another source made (before anything is written).
+
+    ``source``: a :func:`resolve_expert_source` value. A checkpoint source must also be the
+    same file's bytes as when the data were made."""
+    recorded = _recorded_source(data_dir, env)
+    if recorded is None:
+        return
+    wanted = _source_record(source)
+    same = recorded["source"] == wanted["source"] and (
+        wanted["source"] != "checkpoint" or recorded.get("sha256") == wanted["sha256"])
+    if not same:
+        raise MixgailError(f"{data_dir} holds expert data made by {_describe_source(recorded)}, not by "
+                           f"{_describe_source(wanted)}; use another --out")
+
+
 def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict | None = None,
                   progress: bool = False, steps: int | None = None, seed: int = 1000,
-                  eval_seed: int | None = None) -> str:
-    """``scripted`` for an env whose profile names a scripted driver (the built-in envs);
-    otherwise the best policy of a PPO expert trained once into ``data_dir/expert_ppo``
-    (reused, and resumed if it was interrupted) for ``steps`` env steps (None: the env
-    profile's ``expert_train_steps``), with training seed ``seed``, its best policy chosen on the
-    episodes from reset seed ``eval_seed`` (None: the env's evaluation protocol; a test draw
-    chooses on its own block, mixgail/experiments/stage.py)."""
+                  eval_seed: int | None = None, choice: str = "auto") -> str:
+    """What drives the expert data: ``scripted`` (the env's scripted driver), a given policy
+    checkpoint, or (``ppo``) the best policy of a PPO expert trained once into
+    ``data_dir/expert_ppo`` (reused, and resumed if it was interrupted) for ``steps`` env steps
+    (None: the env profile's ``expert_train_steps``), with training seed ``seed``, its best policy
+    chosen on the episodes from reset seed ``eval_seed`` (None: the env's evaluation protocol; a
+    test draw chooses on its own block, mixgail/experiments/stage.py). ``choice``: ``auto`` (the
+    env profile's source), ``scripted``, ``ppo`` or a checkpoint path; the choice is recorded in
+    ``data_dir/expert_source.json`` and a directory made by another source is refused."""
     from mixgail.trainers.rl import ExpertConfig, train_expert
 
+    source = resolve_expert_source(env, choice)
+    check_expert_source(data_dir, env, source)
+    record = data_dir / SOURCE_RECORD
+    if not record.exists():
+        data_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(record, json.dumps(_source_record(source), indent=2) + "\n")
+    if source != "ppo":
+        return source
     profile = env_profile(env)
-    if profile.scripted_driver is not None:
-        return "scripted"
     run = data_dir / "expert_ppo"
     best = run / "policy_best.pt"
     if (run / "policy.pt").exists() and best.exists():

@@ -102,6 +102,9 @@ class Preset:
     expert_train_steps: int | None = None
     """The PPO expert's budget on an env without a scripted driver (None: the env profile's,
     ``EXPERT_TRAIN_STEPS``)."""
+    expert_source: str = "auto"
+    """What makes the expert data: ``auto`` (the env profile's), ``scripted``, ``ppo`` or a policy
+    checkpoint's path (``--expert-source``, mixgail/experiments/datasets.py)."""
     tuned_preset: str = ""
     """The preset whose tuning.json ``--tuned`` takes ("": this preset's own name)."""
     tuned: bool = False

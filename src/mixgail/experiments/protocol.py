@@ -80,6 +80,9 @@ class Protocol:
             raise MixgailError(f"{where}: {self.seeds_per_draw} seeds per draw, not {seeds} (--seeds)")
         if draw.index not in self.draws:
             raise MixgailError(f"{where}: its draws are {list(self.draws)}, not {draw.index} (--draw)")
+        if preset.expert_source != "auto":  # the protocol's experts are the env profiles' (protocol.md)
+            raise MixgailError(f"{where}: its experts are each env's default (--expert-source auto), "
+                               f"not {preset.expert_source!r}")
         unplanned = [m.label for m in preset.methods if m.label not in self.methods]
         if unplanned:
             raise MixgailError(f"{where}: {', '.join(unplanned)} is not one of its methods ({', '.join(self.methods)})")

@@ -17,7 +17,15 @@ from typing import Any
 
 from mixgail.envs.profiles import env_profile
 from mixgail.errors import MixgailError
-from mixgail.experiments.datasets import dataset_path, describe, expert_dataset, expert_source, negative_dataset
+from mixgail.experiments.datasets import (
+    check_expert_source,
+    dataset_path,
+    describe,
+    expert_dataset,
+    expert_source,
+    negative_dataset,
+    resolve_expert_source,
+)
 from mixgail.experiments.presets import Preset
 from mixgail.experiments.searches import SearchEntry, column_entries, merge_ledger
 from mixgail.experiments.stage import DEV, Draw, check_stage, claim_stage
@@ -44,7 +52,7 @@ def prepare_data(
     eval_seed = None if draw == DEV else draw.eval_seed  # dev draw 0: the calls as they always were
     source = expert_source(preset.env, data_dir, log=log, env_kwargs=preset.env_kwargs, progress=progress,
                            steps=preset.expert_train_steps, seed=draw.expert_seed,
-                           eval_seed=None if draw == DEV else draw.expert_choice_seed)
+                           eval_seed=None if draw == DEV else draw.expert_choice_seed, choice=preset.expert_source)
     for method in preset.methods:
         key = ("expert", method.expert_pairs)
         if key not in paths:
@@ -194,8 +202,9 @@ def run_experiment(
     out = Path(out)
     if seeds <= 0:
         raise MixgailError(f"seeds must be > 0, got {seeds}")
-    # Checked before anything is made: another stage's directory, a changed preset.
+    # Checked before anything is made: another stage's directory, another expert source, a changed preset.
     check_stage(out, draw, protocol)
+    check_expert_source(out / "data", preset.env, resolve_expert_source(preset.env, preset.expert_source))
     check_existing_runs(make_specs(preset, seeds, out, planned_data(preset, out), overrides, draw),
                         force=force, log=log)
     out.mkdir(parents=True, exist_ok=True)

@@ -38,6 +38,7 @@ from typing import Any
 
 from mixgail.checkpoint import atomic_write_text
 from mixgail.errors import MixgailError
+from mixgail.experiments.datasets import check_expert_source, resolve_expert_source
 from mixgail.experiments.presets import Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.runner import check_existing_runs, make_specs, planned_data, prepare_data
@@ -185,6 +186,7 @@ def run_tuning(
 
     for p in per_env:
         check_stage(roots[p.env], DEV)
+        check_expert_source(roots[p.env] / "data", p.env, resolve_expert_source(p.env, p.expert_source))
         check_existing_runs(specs_for(p, planned_data(p, roots[p.env])), force=force, log=log)
     specs = []
     for p in per_env:

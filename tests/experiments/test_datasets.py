@@ -1,0 +1,102 @@
+"""Which expert makes an experiment's expert data (``--expert-source``): each env's default, a
+named source, or a given policy checkpoint; a data directory made by another source is refused
+before anything is written."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+from mixgail.cli import main
+from mixgail.data.demonstrations import load_demonstrations
+from mixgail.errors import MixgailError
+from mixgail.experiments import presets
+from mixgail.experiments.datasets import (
+    SOURCE_RECORD,
+    check_expert_source,
+    default_expert_source,
+    resolve_expert_source,
+)
+from mixgail.experiments.presets import make_preset
+from mixgail.experiments.runner import prepare_data
+from mixgail.nets.policy import Policy
+
+
+def _policy_file(tmp_path: Path, env: str) -> Path:
+    probe = gym.make(env)
+    policy = Policy.for_env(env, probe.observation_space, probe.action_space)
+    probe.close()
+    path = tmp_path / f"{env.replace('/', '_')}.pt"
+    policy.save(path)
+    return path
+
+
+def test_each_env_has_a_default_expert() -> None:
+    assert default_expert_source("mixgail/RCCar-v0") == "scripted"
+    assert default_expert_source("mixgail/Racing-v0") == "scripted"
+    assert default_expert_source("mixgail/Torcs-v0") == "ppo"  # the paper's TORCS expert (docs/torcs.md)
+    assert default_expert_source("Pendulum-v1") == "ppo"
+    assert resolve_expert_source("mixgail/Torcs-v0", "scripted") == "scripted"  # the privileged driver, on request
+
+
+def test_bad_expert_sources_are_refused_in_one_line(tmp_path) -> None:
+    with pytest.raises(MixgailError, match="unknown --expert-source 'human'; choose auto, scripted, ppo"):
+        resolve_expert_source("Pendulum-v1", "human")
+    with pytest.raises(MixgailError, match="Pendulum-v1 has no scripted driver"):
+        resolve_expert_source("Pendulum-v1", "scripted")
+    with pytest.raises(MixgailError, match="no such file"):
+        resolve_expert_source("Pendulum-v1", str(tmp_path / "missing.pt"))
+    other = _policy_file(tmp_path, "mixgail/RCCar-v0")
+    with pytest.raises(MixgailError, match="is a policy for mixgail/RCCar-v0, not for Pendulum-v1"):
+        resolve_expert_source("Pendulum-v1", str(other))
+    not_a_policy = tmp_path / "notes.pt"
+    not_a_policy.write_bytes(b"not a checkpoint")
+    with pytest.raises(MixgailError):
+        resolve_expert_source("Pendulum-v1", str(not_a_policy))
+
+
+def test_a_data_directory_of_another_source_is_refused(tmp_path) -> None:
+    data = tmp_path / "data"
+    check_expert_source(data, "mixgail/Torcs-v0", "ppo")  # nothing there yet: anything goes
+    (data / "expert_12200").mkdir(parents=True)  # a directory from before records: the scripted driver's
+    with pytest.raises(MixgailError, match="made by the scripted expert, not by the ppo expert; use another --out"):
+        check_expert_source(data, "mixgail/Torcs-v0", "ppo")
+    check_expert_source(data, "mixgail/Torcs-v0", "scripted")
+    policy = _policy_file(tmp_path, "Pendulum-v1")
+    (data / SOURCE_RECORD).write_text(json.dumps({"source": "checkpoint", "policy": str(policy), "sha256": "0" * 64}))
+    with pytest.raises(MixgailError, match=f"made by the policy {policy}, not by the policy {policy}"):
+        check_expert_source(data, "Pendulum-v1", str(policy))  # the same path, other bytes
+    (data / SOURCE_RECORD).write_text("{broken")
+    with pytest.raises(MixgailError, match="is not valid JSON"):
+        check_expert_source(data, "Pendulum-v1", "ppo")
+
+
+def test_a_given_policy_makes_the_expert_data_and_is_recorded(tmp_path, monkeypatch, capsys) -> None:
+    monkeypatch.setitem(presets.NEGATIVE_TRAIN_STEPS, "Pendulum-v1", 2048)
+    policy = _policy_file(tmp_path, "Pendulum-v1")
+    preset = make_preset("table1", "Pendulum-v1", steps=4096, pairs=400)
+    preset = dataclasses.replace(preset, expert_source=str(policy))
+    paths = prepare_data(preset, tmp_path / "exp", log=lambda line: None)
+    expert = load_demonstrations(paths[("expert", preset.methods[0].expert_pairs)])
+    assert str(policy) in expert.sources[0]
+    assert not (tmp_path / "exp" / "data" / "expert_ppo").exists()  # no PPO expert was trained
+    record = json.loads((tmp_path / "exp" / "data" / SOURCE_RECORD).read_text())
+    assert record["source"] == "checkpoint" and record["policy"] == str(policy) and len(record["sha256"]) == 64
+    # The CLI refuses the same directory with another source before anything is written.
+    before = sorted(p.name for p in (tmp_path / "exp" / "data").iterdir())
+    code = main(["experiment", "table1", "--env", "Pendulum-v1", "--out", str(tmp_path / "exp"), "--steps", "4096",
+                 "--pairs", "400", "--expert-source", "ppo", "--quiet"])
+    assert code != 0
+    assert f"made by the policy {policy}, not by the ppo expert" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "exp" / "data").iterdir()) == before
+
+
+def test_the_cli_refuses_an_unknown_expert_source(tmp_path, capsys) -> None:
+    code = main(["experiment", "table1", "--env", "RCCar-v0", "--out", str(tmp_path / "x"), "--expert-source", "bob"])
+    assert code != 0
+    assert "unknown --expert-source 'bob'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
