@@ -39,7 +39,21 @@ def collect(
     ),
     crashed_only: bool = typer.Option(
         False, "--crashed-only", help="Keep only episodes that end in a crash (negative demonstrations): the env's "
-        "crash flag where it reports one, otherwise terminating before the time limit."
+        "crash flag where it reports one, else a termination before the time limit where the env fails by "
+        "terminating (MuJoCo), else a termination below half-way from random to the expert (--reference); "
+        "--crash-key / --crash-below name the failure instead."
+    ),
+    crash_key: str | None = typer.Option(
+        None, "--crash-key", help="The final-step info key that marks a failed episode (a termination with "
+        "info[KEY] > 0 crashed), for an env whose failure the defaults do not know."
+    ),
+    crash_below: float | None = typer.Option(
+        None, "--crash-below", help="A termination with a return below this crashed (where success can end an "
+        "episode too, e.g. a landing)."
+    ),
+    reference: Path | None = typer.Option(
+        None, "--reference", help="An expert dataset whose score reference tells a success from a failure on an env "
+        "that reports no crash flag (an expert set measures its own)."
     ),
     max_return: float | None = typer.Option(
         None, "--max-return", help="Keep only episodes whose return is below this (negatives on envs that never "
@@ -65,12 +79,27 @@ def collect(
 
     from mixgail.outputs import claim_output, replace_message
 
+    expert_reference = None
+    if reference is not None:
+        from mixgail.data.demonstrations import load_demonstrations
+        from mixgail.errors import MixgailError
+
+        from mixgail.envs.make import canonical_env_id, resolve_env_id
+
+        reference_set = load_demonstrations(reference)
+        if canonical_env_id(reference_set.env_id) != resolve_env_id(env):
+            raise MixgailError(f"--reference {reference} holds {reference_set.env_id} data, not {env}")
+        expert_reference = reference_set.score_reference
+        if expert_reference is None:
+            raise MixgailError(f"--reference {reference}: the dataset has no score reference (an expert set made by "
+                               "mixgail collect has one)")
     with claim_output(out, "dataset", force=force) as lock, \
             console_progress(pairs, f"collect {label}", quiet, key="pairs", unit="pairs") as progress:
         demos = collect_pairs(
             env, policy, pairs, label, seed, noise=noise, speed_scale=speed_scale,
             deterministic=deterministic, crashed_only=crashed_only, num_envs=num_envs,
             max_env_steps=max_env_steps, max_return=max_return, progress=pairs_sink(progress),
+            crash_key=crash_key, crash_below=crash_below, reference=expert_reference,
             **({"successful_only": False} if keep_failures else {}),
         )  # fmt: skip
         save_demonstrations(demos, out, force=force)

@@ -13,14 +13,16 @@ performance). Episodes still running in other sub-envs at that moment are droppe
 than one sub-env, "in order of finishing" slightly favours short episodes; use
 ``num_envs=1`` (the default) for an unbiased sample.
 
-Crashes and failures (negative demonstrations). An episode crashed when it *terminated*
-and, for an env that reports a crash flag in its final-step info (``collision``,
-``collisions`` or ``crashed``), that flag is set; for an env without such a flag (Hopper-v5,
-any Gymnasium task) terminating before the time limit is the crash (Gymnasium's
-``terminated``, never ``truncated``). ``crashed_only`` keeps only those episodes.
-``max_return`` keeps the episodes whose return is below a threshold instead, for envs that
-never terminate (Pendulum-v1). A budget of env steps guards against a source that never
-meets the criterion, and the message says what was seen.
+Crashes and failures (negative demonstrations). Which finished episodes failed ("crashed")
+is :class:`mixgail.data.failure.FailureRule`'s: never a truncation; of the terminations, a
+user-named info key or return threshold, else the env's own crash flag (``collision``,
+``collisions``, ``crashed``), else every termination for an env that fails by terminating
+(Hopper-v5 and the other MuJoCo tasks), else, where success may end an episode too, a
+termination below half-way from random to the expert's return (when the expert's reference is
+known). ``crashed_only`` keeps only failed episodes. ``max_return`` keeps the episodes whose
+return is below a threshold instead, for envs that never terminate (Pendulum-v1). A budget of
+env steps guards against a source that never meets the criterion, and the message says what was
+seen.
 
 Expert data are the expert's successes: ``successful_only`` (the default of :func:`collect` for
 the ``expert`` label) leaves out the episodes that crashed by the same rule, so a PPO expert's
@@ -39,7 +41,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mixgail.data.demonstrations import CRASH_INFO_KEYS, LABELS, STEP_INFO_KEYS, Demonstrations, EpisodeInfo
+from mixgail.data.demonstrations import LABELS, STEP_INFO_KEYS, Demonstrations, EpisodeInfo
+from mixgail.data.failure import FailureRule
 from mixgail.data.rollout import Driver, RolloutState, collect_rollout
 from mixgail.errors import MixgailError
 from mixgail.nets.policy import Policy
@@ -102,17 +105,6 @@ def policy_source(
     return DemoSource(name=name, driver=drive)
 
 
-def _crashed(terminated: bool, info: dict[str, np.ndarray], index: int) -> bool:
-    """The crash rule of the module docstring: the env's own flag where it reports one,
-    otherwise any termination (not a truncation)."""
-    if not terminated:
-        return False
-    flags = [info[key][index] for key in CRASH_INFO_KEYS if key in info and np.isfinite(info[key][index])]
-    if not flags:  # the env reports no crash flag for this episode: terminating is failing
-        return True
-    return any(value > 0 for value in flags)
-
-
 @dataclass
 class _Episode:
     """One finished episode's arrays (T, ...) and metadata, before the cut."""
@@ -146,6 +138,7 @@ def collect_demonstrations(
     progress: Callable[[int, int], None] | None = None,
     max_return: float | None = None,
     successful_only: bool = False,
+    failure: FailureRule | None = None,
 ) -> Demonstrations:
     """Drive ``env`` with ``source`` until exactly ``num_pairs`` pairs are kept.
 
@@ -160,6 +153,8 @@ def collect_demonstrations(
         crashed_only: keep only episodes that end in a crash (module docstring).
         max_return: keep only episodes whose return is below this (not with crashed_only).
         successful_only: keep only episodes that did not crash (an expert's successes).
+        failure: which episodes crashed (default: ``FailureRule.for_env(env_id)``, no expert
+            reference: the env's flag, else any termination).
         max_env_steps: give up (MixgailError) after this many env steps summed over sub-envs;
             default ``20 * N + 100 * max_episode_steps`` (1000 when the env has no limit).
         env_kwargs: recorded with the dataset.
@@ -184,6 +179,7 @@ def collect_demonstrations(
     if max_return is not None and not np.isfinite(max_return):
         raise MixgailError(f"--max-return must be a finite number, got {max_return}")
 
+    failure = failure or FailureRule.for_env(env_id)
     num_envs = env.num_envs
     state = RolloutState.start(env, seed=seed)
     pending: list[list[tuple[np.ndarray, ...]]] = [[] for _ in range(num_envs)]
@@ -214,8 +210,8 @@ def collect_demonstrations(
                 what, hint = "episodes", "; raise --max-env-steps"
             raise MixgailError(
                 f"gave up after {state.env_steps} env steps: {finished} episodes finished ({terminations} "
-                f"terminated, {finished - terminations} truncated), {crashes} crashed, {what} hold only "
-                f"{kept_pairs} of {num_pairs} pairs{hint}"
+                f"terminated, {finished - terminations} truncated), {crashes} crashed ({failure.describe()}), "
+                f"{what} hold only {kept_pairs} of {num_pairs} pairs{hint}"
             )
         batch = collect_rollout(
             env, source.policy, CHUNK_STEPS, state, driver=source.driver, update_normalizer=False,
@@ -240,7 +236,8 @@ def collect_demonstrations(
                 *parts,
                 episode_return=float(batch.episode_returns[k]),
                 length=int(batch.episode_lengths[k]),
-                crashed=_crashed(bool(batch.terminated[t, b]), batch.episode_info, k),
+                crashed=failure.failed(bool(batch.terminated[t, b]), float(batch.episode_returns[k]),
+                                       batch.episode_info, k),
                 env_index=int(b),
             )
             finished += 1
@@ -410,6 +407,9 @@ def collect(
     max_return: float | None = None,
     eval_seed: int | None = None,
     successful_only: bool | None = None,
+    crash_key: str | None = None,
+    crash_below: float | None = None,
+    reference: object | None = None,
 ) -> Demonstrations:
     """What ``mixgail collect`` does before saving: make the env and the source, collect.
 
@@ -419,7 +419,11 @@ def collect(
     deterministically, and a random policy, on the env's evaluation episodes
     (:mod:`mixgail.data.score_reference`), or on the block from ``eval_seed`` (a test stage's;
     mixgail/experiments/stage.py). ``successful_only`` (default: for the expert label) leaves an
-    expert's failed episodes out of the set.
+    expert's failed episodes out of the set. Which episodes failed: ``crash_key`` / ``crash_below``
+    where given, else the env's rule (:class:`~mixgail.data.failure.FailureRule`), whose last
+    resort compares a termination's return with the expert's: an expert set's own score
+    reference (measured before collecting), or ``reference`` (a ScoreReference, e.g. the expert
+    set's for a negative set).
     """
     from mixgail.envs.make import make_vec_env, resolve_env_id
 
@@ -428,24 +432,28 @@ def collect(
     if label not in LABELS:
         raise MixgailError(f"--label must be one of {', '.join(LABELS)}, got {label!r}")
     env_id = resolve_env_id(env_id)
+    FailureRule.for_env(env_id, crash_key, crash_below)  # a bad rule: one line, before any work
+    measured = None
     env = make_vec_env(env_id, num_envs, **(env_kwargs or {}))
     try:
         source = make_source(env, env_id, policy, noise, speed_scale, deterministic, seed)
+        if label == "expert" and score_reference:  # measured first: it tells the expert's successes (failure.py)
+            from mixgail.data.score_reference import ExpertSource, measure_score_reference
+            from mixgail.evaluation import eval_protocol
+
+            protocol = eval_protocol(env_id) if eval_seed is None else eval_protocol(env_id, first_seed=eval_seed)
+            measured = measure_score_reference(
+                env_id, ExpertSource.from_policy_arg(policy, speed_scale), protocol.seeds, env_kwargs
+            )
+        failure = FailureRule.for_env(env_id, crash_key, crash_below, reference=measured or reference)
         demos = collect_demonstrations(
             env, source, num_pairs, label, seed, env_id, crashed_only, max_env_steps,
             env_kwargs=env_kwargs, progress=progress, max_return=max_return,
             successful_only=(label == "expert" and not crashed_only and max_return is None) if successful_only is None
-            else successful_only,
+            else successful_only, failure=failure,
         )  # fmt: skip
     finally:
         env.close()
-    if label == "expert" and score_reference:
-        from mixgail.data.score_reference import ExpertSource, measure_score_reference
-        from mixgail.evaluation import eval_protocol
-
-        protocol = eval_protocol(env_id) if eval_seed is None else eval_protocol(env_id, first_seed=eval_seed)
-        reference = measure_score_reference(
-            env_id, ExpertSource.from_policy_arg(policy, speed_scale), protocol.seeds, env_kwargs
-        )
-        demos = dataclasses.replace(demos, score_reference=reference)
+    if measured is not None:
+        demos = dataclasses.replace(demos, score_reference=measured)
     return demos

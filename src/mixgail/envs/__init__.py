@@ -117,4 +117,11 @@ def _declare_gymnasium_profiles() -> None:
         default_steps=1_000_000,
         expert_train_steps=1_000_000,
         negative_train_steps=300_000,
+        failure="termination",
     ), replace=False)
+    # Gymnasium's MuJoCo tasks that end an episode early end it only when the body is unhealthy
+    # (fell, flipped, left its height range): there every termination is a failure. Nothing else
+    # about them is set, so they run with the generic defaults.
+    for name in ("Walker2d", "Ant", "Humanoid", "InvertedPendulum", "InvertedDoublePendulum", "Hopper"):
+        for version in ("v4", "v5"):
+            declare_profile(EnvProfile(f"{name}-{version}", failure="termination"), replace=False)

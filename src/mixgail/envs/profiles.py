@@ -8,7 +8,8 @@ trainer look up by env id:
 * the presets: the env-step budget of a run, the training defaults, the PPO expert's tuned
   settings and the budgets of the PPO runs that make the data,
 * the demonstration sizes (the GAIL expert-pair count the env's tables scale from),
-* how negative episodes are selected and scored as failures (a crash, or a low return),
+* how negative episodes are selected and scored as failures (a crash, or a low return), and
+  whether the env fails by terminating,
 * how many sub-envs an evaluation steps at once.
 
 Profiles are keyed by the registered id (``mixgail/RCCar-v0``, ``Pendulum-v1``): callers
@@ -73,8 +74,14 @@ class EnvProfile:
     termination before the time limit)."""
     max_eval_batch: int | None = None
     """Most sub-envs stepped at once in an evaluation (None: 16)."""
+    failure: str | None = None
+    """How the env fails, for an env that reports no crash flag: ``"termination"`` (it ends an
+    episode early only on failure: a MuJoCo body that fell); None: unknown, so a termination
+    may be a success and its return decides (mixgail/data/failure.py)."""
 
     def __post_init__(self) -> None:
+        if self.failure not in (None, "termination"):
+            raise ValueError(f"{self.env_id}: profile field failure must be 'termination' or None, got {self.failure!r}")
         if self.expert_source not in (None, "scripted", "ppo"):
             raise ValueError(f"{self.env_id}: profile field expert_source must be 'scripted', 'ppo' or None, "
                              f"got {self.expert_source!r}")

@@ -28,6 +28,7 @@ import numpy as np
 from mixgail.checkpoint import atomic_write_text
 from mixgail.data.collect import collect
 from mixgail.data.demonstrations import load_demonstrations, save_demonstrations
+from mixgail.data.failure import FailureRule
 from mixgail.envs.profiles import env_profile
 from mixgail.errors import MixgailError
 from mixgail.progress import console_progress, pairs_sink
@@ -186,8 +187,10 @@ def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict |
 
 
 def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000, log: Log = print,
-                    env_kwargs: dict | None = None, progress: bool = False) -> Path:
-    """An under-trained policy checkpoint that crashes (made once; see the module doc)."""
+                    env_kwargs: dict | None = None, progress: bool = False, reference: object | None = None) -> Path:
+    """An under-trained policy checkpoint that crashes (made once; see the module doc);
+    ``reference``: the expert's score reference, for the failure rule of an env whose failure
+    mode is unknown (mixgail/data/failure.py)."""
     from mixgail.evaluation import evaluate
     from mixgail.nets.policy import Policy
     from mixgail.trainers.rl import ExpertConfig, train_expert
@@ -213,7 +216,7 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
         policy = Policy.load(ckpt, env_id=env)
         # Choosing the source is not scoring: its own 8 start states, not the evaluation ones.
         result = evaluate(env, policy, range(seed + 1, seed + 9), env_kwargs=env_kwargs)
-        crash = _failure_rate(env, result)
+        crash = _failure_rate(env, result, FailureRule.for_env(env, reference=reference))
         candidates.append({"checkpoint": str(ckpt), "return_mean": float(result["return_mean"]), "crash_rate": crash})
     if not candidates:
         raise MixgailError(f"{run}: the PPO run wrote no checkpoints")
@@ -230,10 +233,11 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     return Path(chosen["checkpoint"])
 
 
-def _failure_rate(env: str, result: dict) -> float:
+def _failure_rate(env: str, result: dict, rule: FailureRule | None = None) -> float:
     """Fraction of evaluation episodes that failed: a return below the env's ``max_return``
     criterion, else a crash from whichever key the env reports, else (no crash flag) an
-    episode that ended before the time limit."""
+    episode that ended before the time limit, by ``rule``'s last resort where the env's failure
+    mode is unknown (a termination below half-way to the expert, mixgail/data/failure.py)."""
     from mixgail.data.collect import _episode_limit
 
     criterion = env_profile(env).negative_criterion or {}
@@ -244,18 +248,23 @@ def _failure_rate(env: str, result: dict) -> float:
             return float(result[key])
     if "collisions_mean" in result:  # a count per episode (Racing-v0)
         return float(np.mean(np.asarray(result.get("collisions", [result["collisions_mean"]])) > 0))
-    return float(np.mean(np.asarray(result["lengths"]) < _episode_limit(env)))
+    ended_early = np.asarray(result["lengths"]) < _episode_limit(env)
+    rule = rule or FailureRule.for_env(env)
+    if rule.terminations_fail or rule.reference_return is None:
+        return float(np.mean(ended_early))
+    return float(np.mean(ended_early & (np.asarray(result["returns"]) < rule.reference_return)))
 
 
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,
                      log: Log = print, env_kwargs: dict | None = None, progress: bool = False,
-                     source_seed: int = 2000) -> Path:
+                     source_seed: int = 2000, reference: object | None = None) -> Path:
     """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from failing drives, collected with
-    ``seed`` from the under-trained PPO run trained with ``source_seed``."""
+    ``seed`` from the under-trained PPO run trained with ``source_seed``; ``reference``: the
+    expert's score reference (what a failure is where the env does not say, mixgail/data/failure.py)."""
     path = dataset_path(data_dir, "negative", pairs)
     if not path.exists():
         source = negative_source(env, data_dir, train_steps, seed=source_seed, log=log, env_kwargs=env_kwargs,
-                                 progress=progress)
+                                 progress=progress, reference=reference)
         criterion = env_profile(env).negative_criterion
         if criterion is None:
             criterion = {"crashed_only": True}
@@ -263,7 +272,7 @@ def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, see
         log(f"collecting {pairs:,} negative pairs ({what}) from {source.name}")
         with console_progress(pairs, "negative pairs", not progress, key="pairs", unit="pairs") as bar:
             demos = collect(env, str(source), pairs, "negative", seed=seed, num_envs=8, env_kwargs=env_kwargs,
-                            progress=pairs_sink(bar), **criterion)
+                            progress=pairs_sink(bar), reference=reference, **criterion)
         save_demonstrations(demos, path)
     return path
 

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from mixgail.data.demonstrations import load_demonstrations
 from mixgail.envs.profiles import env_profile
 from mixgail.errors import MixgailError
 from mixgail.experiments.datasets import (
@@ -63,9 +64,12 @@ def prepare_data(
             key = ("negative", method.negative_pairs)
             if key not in paths:
                 steps = env_profile(preset.env).negative_train_steps or GENERIC_NEGATIVE_TRAIN_STEPS
+                made = dataset_path(data_dir, "negative", method.negative_pairs).exists()
+                expert = None if made else load_demonstrations(paths[("expert", method.expert_pairs)])
                 paths[key] = negative_dataset(
                     preset.env, method.negative_pairs, data_dir, steps, seed=draw.negative_seed, log=log,
                     env_kwargs=preset.env_kwargs, progress=progress, source_seed=draw.negative_ppo_seed,
+                    reference=None if expert is None else expert.score_reference,
                 )
     for path in sorted(set(paths.values())):
         log("  " + describe(path))
