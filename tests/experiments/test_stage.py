@@ -224,6 +224,21 @@ def test_the_ledger_counts_each_columns_search(staged) -> None:
     assert "## Search budgets" in text
 
 
+def test_a_test_run_takes_its_budget_from_the_protocol(tmp_path, capsys) -> None:
+    """Without --steps a test run gets the protocol's budget for its env, not the env's default
+    (which may change after the protocol): here the draw, checked after the budget, is refused."""
+    protocol = tmp_path / "protocol.json"
+    _protocol(protocol)  # 256 env steps on RCCar-v0, whose own default is 200,000
+    _commit(tmp_path, protocol)
+    out = tmp_path / "t"
+    args = ["experiment", "matrix", "--env", ENV, "--seeds", "1", "--stage", "test", "--draw", "3",
+            "--protocol", str(protocol), "--out", str(out)]
+    assert main(args) == 1
+    assert "its draws are [0, 1], not 3" in capsys.readouterr().err and not out.exists()
+    assert main([*args, "--steps", "512"]) == 1
+    assert "runs 256 env steps, not 512" in capsys.readouterr().err
+
+
 @pytest.mark.slow  # a whole test-stage experiment through the CLI (the staged fixture covers the library path)
 def test_the_command_line_runs_a_planned_test_draw_and_refuses_an_unplanned_one(tmp_path, capsys,
                                                                                monkeypatch) -> None:

@@ -109,6 +109,14 @@ def experiment(
 
     from mixgail.experiments.datasets import resolve_expert_source
 
+    plan = None
+    if protocol is not None:
+        from mixgail.experiments.protocol import load_protocol
+
+        plan = load_protocol(protocol)
+        planned_env = plan.test_envs.get(resolve_env_id(env))
+        if not steps and planned_env is not None:
+            steps = planned_env.steps  # the protocol's budget, whatever the env's default becomes
     chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
     resolve_expert_source(chosen.env, expert_source)  # an unknown value or another env's policy: refused now
     chosen = replace(chosen, expert_source=expert_source)
@@ -123,10 +131,7 @@ def experiment(
     check_tuned_columns(chosen)
     overrides = parse_settings(settings, chosen)
     planned = None
-    if protocol is not None:
-        from mixgail.experiments.protocol import load_protocol
-
-        plan = load_protocol(protocol)
+    if plan is not None:
         plan.check_run(chosen, chosen_draw, seeds)
         planned = plan.record()
     if paper:
