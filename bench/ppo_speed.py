@@ -26,7 +26,8 @@ import torch
 
 from mixgail.checkpoint import atomic_write_text
 from mixgail.logging import read_progress
-from mixgail.trainers.rl import ExpertConfig, train_expert
+from mixgail.trainers.rl import train_expert
+from mixgail.trainers.rl_config import ExpertConfig
 
 TARGET_SPS = 20_000
 

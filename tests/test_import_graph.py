@@ -1,4 +1,4 @@
-"""The package's imports form no cycle, and names that moved are still served where they were.
+"""The package's imports form no cycle, and every import names a name's home module.
 
 Every module under ``src/mixgail`` is parsed with ``ast`` (nothing is imported). Each import
 of a mixgail name becomes an edge to the deepest module it names (``from mixgail.envs import
@@ -13,9 +13,14 @@ render`` -> ``mixgail.envs.render``; ``from mixgail.envs.render import caption_f
 * **design**: the same plus every import inside a function or method. A function-level import
   that closes a cycle only hides a layering problem until the function runs (docs/DESIGN.md,
   "Conventions"), so it counts as well. Not counted: the body of a module-level
-  ``__getattr__`` (PEP 562). Such a hook serves a name from the place it used to live, or
-  from a package facade, on first access; the module itself never uses what it imports
-  there, and ``test_moved_names_still_import_from_their_old_modules`` covers that it works.
+  ``__getattr__`` (PEP 562): a package facade's (``mixgail.MixGAIL``,
+  ``mixgail.data.to_transitions``), which serves those names on first access; the module
+  itself never uses what it imports there.
+
+No module serves a name that moved away from it: every ``from mixgail.X import name`` in the
+package, the tests, the benchmarks and the README / docs code names the module that defines
+``name`` (or a package whose facade lists it in ``__all__``), and the old paths that were
+served until issue 30 are gone.
 
 A failure lists one cycle, each edge with the importing line.
 """
@@ -24,6 +29,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 import pytest
@@ -82,7 +88,7 @@ def _graph(with_function_imports: bool) -> Graph:
                 if _is_type_checking(child):
                     continue
                 if module_level and isinstance(child, ast.FunctionDef) and child.name == "__getattr__":
-                    continue  # a PEP 562 hook serving moved or facade names (module docstring)
+                    continue  # a package facade's PEP 562 hook (module docstring)
                 in_function = isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
                 if isinstance(child, (ast.Import, ast.ImportFrom)) and (module_level or with_function_imports):
                     for imported in _imported_names(child, package):
@@ -143,7 +149,6 @@ def test_the_graph_sees_the_package() -> None:
     assert "mixgail.envs.scripted" in graph["mixgail.drive"]
     assert "mixgail.trainers.rl" in graph["mixgail.experiments.datasets"]  # inside a function
     assert graph["mixgail.drive"].get("mixgail.envs") == 0  # the parent package of envs.render
-    assert "mixgail.drive" not in graph["mixgail.envs.render"]  # only in its __getattr__
     module_level = _graph(with_function_imports=False)
     assert "mixgail.rewards.cor_knn" in module_level["mixgail.rewards.constraint"]
     assert "mixgail.trainers.rl" not in module_level["mixgail.experiments.datasets"]
@@ -167,44 +172,105 @@ def test_imports_are_acyclic_counting_function_level_ones() -> None:
     assert cycle is None, _describe(graph, cycle)
 
 
-MOVED = [
-    # (old module, name, new module)
-    ("mixgail.algos.bc", "DEFAULT_ENT_COEF", "mixgail.algos.configs"),
-    ("mixgail.algos.bc", "DEFAULT_MIN_LOG_STD", "mixgail.algos.configs"),
-    ("mixgail.algos.ppo", "PPOConfig", "mixgail.algos.configs"),
-    ("mixgail.algos.trpo", "TRPOConfig", "mixgail.algos.configs"),
-    ("mixgail.envs.render", "DriveRecord", "mixgail.drive"),
-    ("mixgail.envs.render", "drive_title", "mixgail.drive"),
-    ("mixgail.envs.render", "record_drive", "mixgail.drive"),
-    ("mixgail.envs.render", "record_policy_gif", "mixgail.drive"),
-    ("mixgail.envs.render", "write_animation", "mixgail.drive"),
-    ("mixgail.envs.scripted", "pure_pursuit_steering", "mixgail.envs.pursuit"),
-    ("mixgail.envs.scripted", "RCCarScriptedDriver", "mixgail.envs.rccar_driver"),
-    ("mixgail.envs.torcs.install", "Check", "mixgail.envs.torcs.doctor"),
-    ("mixgail.envs.torcs.install", "doctor", "mixgail.envs.torcs.doctor"),
-    ("mixgail.rewards.constraint", "compile_kernel", "mixgail.rewards.cor_exact"),
-    ("mixgail.rewards.constraint", "fused_kernel_sums", "mixgail.rewards.cor_exact"),
-    ("mixgail.rewards.constraint", "fused_twice_power", "mixgail.rewards.cor_exact"),
-    ("mixgail.rewards.constraint", "FUSED_MAX_TWICE_POWER", "mixgail.rewards.cor_exact"),
-    ("mixgail.rewards.constraint", "FusedLayout", "mixgail.rewards.cor_exact"),
-    ("mixgail.rewards.gail", "REWARD_FORMS", "mixgail.rewards.forms"),
-    ("mixgail.trainers.bc", "BCConfig", "mixgail.trainers.bc_config"),
-    ("mixgail.trainers.rl", "ALGOS", "mixgail.trainers.rl_config"),
-    ("mixgail.trainers.rl", "EXPERT_PRESETS", "mixgail.trainers.rl_config"),
-    ("mixgail.trainers.rl", "ExpertConfig", "mixgail.trainers.rl_config"),
+REMOVED = [
+    # (old module, name): names that moved and were served from their old module until issue 30
+    ("mixgail.envs.render", "DriveRecord"),
+    ("mixgail.envs.render", "drive_title"),
+    ("mixgail.envs.render", "record_drive"),
+    ("mixgail.envs.render", "record_policy_gif"),
+    ("mixgail.envs.render", "write_animation"),
+    ("mixgail.envs.torcs.install", "Check"),
+    ("mixgail.envs.torcs.install", "doctor"),
+    ("mixgail.envs.scripted", "pure_pursuit_steering"),
+    ("mixgail.envs.scripted", "RCCarScriptedDriver"),
+    ("mixgail.rewards.constraint", "compile_kernel"),
+    ("mixgail.rewards.constraint", "FUSED_MAX_TWICE_POWER"),
+    ("mixgail.rewards.constraint", "FORMS"),
+    ("mixgail.rewards.constraint", "METHODS"),
+    ("mixgail.trainers.rl", "ALGOS"),
+    ("mixgail.trainers.rl", "EXPERT_PRESETS"),
+    ("mixgail.cli.console", "console_progress"),
+    ("mixgail.cli.console", "pairs_sink"),
+    ("mixgail.cli.experiments", "SET_BY_EXPERIMENT"),
 ]
 
 
-@pytest.mark.parametrize(("old", "name", "new"), MOVED)
-def test_moved_names_still_import_from_their_old_modules(old: str, name: str, new: str) -> None:
-    """Code written against the old layout keeps working, with the very same objects (an
-    ``isinstance`` against the old name must hold for the new one's results)."""
-    assert getattr(importlib.import_module(old), name) is getattr(importlib.import_module(new), name)
+@pytest.mark.parametrize(("old", "name"), REMOVED)
+def test_removed_old_paths_are_gone(old: str, name: str) -> None:
+    """No module hook or alias serves them any more: their home is the only path."""
     with pytest.raises(AttributeError, match="no attribute"):
-        getattr(importlib.import_module(old), "no_such_name")
+        getattr(importlib.import_module(old), name)
 
 
-def test_cor_names_moved_under_their_config_names() -> None:
-    """``constraint.FORMS`` / ``METHODS`` are the very tuples the config checks against."""
-    constraint, forms = (importlib.import_module(f"mixgail.rewards.{m}") for m in ("constraint", "forms"))
-    assert constraint.FORMS is forms.COR_FORMS and constraint.METHODS is forms.COR_METHODS
+ROOT = SRC.parent
+
+
+def _bound_names(path: Path) -> tuple[set[str], set[str]]:
+    """(names a module defines, names it only imports) at its top level (``if`` / ``try``
+    blocks included)."""
+    defined: set[str] = set()
+    imported: set[str] = set()
+
+    def walk(body: list[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                defined.add(node.name)
+            elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                defined.update(n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name))
+            elif isinstance(node, (ast.Import, ast.ImportFrom)):
+                imported.update((a.asname or a.name).split(".")[0] for a in node.names)
+            elif isinstance(node, (ast.If, ast.Try)):
+                walk(node.body)
+                walk(node.orelse)
+                for handler in getattr(node, "handlers", []):
+                    walk(handler.body)
+
+    walk(ast.parse(path.read_text(), filename=str(path)).body)
+    return defined, imported - defined
+
+
+def _facade(path: Path) -> set[str]:
+    """The names a package's ``__init__`` lists in ``__all__`` (served by its ``__getattr__``)."""
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
+            return {ast.literal_eval(e) for e in node.value.elts}  # type: ignore[attr-defined]
+    return set()
+
+
+def _code() -> list[tuple[str, str]]:
+    """(where, source) of the Python in the repository: modules, tests, benchmarks, and the
+    ``python`` code blocks of the README and docs/."""
+    out = [(str(p.relative_to(ROOT)), p.read_text()) for d in ("src", "tests", "bench") for p in sorted((ROOT / d).rglob("*.py"))]
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
+        for i, block in enumerate(re.findall(r"```python\n(.*?)```", doc.read_text(), re.S)):
+            out.append((f"{doc.relative_to(ROOT)} (python block {i + 1})", block))
+    return out
+
+
+def test_every_import_names_the_home_of_the_name() -> None:
+    """``from mixgail.X import name`` only where X defines ``name`` (or is ``name``'s package
+    facade): a module that merely imports a name does not serve it to others, so a name that
+    moves is imported from its new home everywhere, and no old path lingers as an alias."""
+    modules = _modules()
+    bound = {}
+    wrong = []
+    for where, source in _code():
+        try:
+            tree = ast.parse(source)
+        except SyntaxError:
+            continue  # a doc fragment that is not a whole program
+        for node in ast.walk(tree):
+            if not (isinstance(node, ast.ImportFrom) and not node.level and node.module in modules):
+                continue
+            path, is_package = modules[node.module]
+            if node.module not in bound:
+                bound[node.module] = (*_bound_names(path), _facade(path) if is_package else set())
+            defined, imported, facade = bound[node.module]
+            for alias in node.names:
+                name = alias.name
+                if name == "*" or f"{node.module}.{name}" in modules or name in defined or name in facade:
+                    continue
+                why = "only imports it" if name in imported else "does not define it"
+                wrong.append(f"{where}:{node.lineno}: from {node.module} import {name} ({node.module} {why})")
+    assert not wrong, "imports that do not name a name's home:\n" + "\n".join(wrong)

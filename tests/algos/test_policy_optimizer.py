@@ -8,8 +8,8 @@ import copy
 import torch
 
 from mixgail.algos.policy_optimizer import PPOOptimizer, TRPOOptimizer
-from mixgail.algos.ppo import PPOConfig
-from mixgail.algos.trpo import TRPOConfig, trpo_step
+from mixgail.algos.configs import PPOConfig, TRPOConfig
+from mixgail.algos.trpo import trpo_step
 from mixgail.nets.actor import GaussianActor
 
 

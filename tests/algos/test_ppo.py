@@ -1,6 +1,7 @@
 import torch
 
-from mixgail.algos.ppo import PPOBatch, PPOConfig, ppo_update
+from mixgail.algos.configs import PPOConfig
+from mixgail.algos.ppo import PPOBatch, ppo_update
 from mixgail.nets.actor import GaussianActor
 from mixgail.nets.critic import MultiHeadCritic
 

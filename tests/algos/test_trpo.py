@@ -4,7 +4,8 @@ import torch
 from torch.nn.utils import parameters_to_vector
 
 from mixgail.algos import trpo
-from mixgail.algos.trpo import TRPOConfig, conjugate_gradient, trpo_step
+from mixgail.algos.configs import TRPOConfig
+from mixgail.algos.trpo import conjugate_gradient, trpo_step
 from mixgail.nets.actor import GaussianActor
 
 

@@ -46,7 +46,7 @@ def test_bad_experiment_input(args, message, tmp_path, capsys) -> None:
 
 
 def test_pairs_and_settings_reach_every_run() -> None:
-    from mixgail.cli.experiments import parse_settings
+    from mixgail.experiments.settings import parse_settings
     from mixgail.experiments.presets import make_preset
     from mixgail.experiments.runner import make_specs
 
@@ -68,7 +68,7 @@ def test_a_setting_every_reading_method_shares_may_be_set() -> None:
     """Table II's ratios all decay eta (GAIL does not read it): --set eta_schedule=constant
     reruns the same comparison with another schedule, so it is allowed there and refused
     where the methods differ in it (Table I, the matrix)."""
-    from mixgail.cli.experiments import parse_settings
+    from mixgail.experiments.settings import parse_settings
     from mixgail.errors import MixgailError
     from mixgail.experiments.presets import make_preset
     from mixgail.experiments.runner import make_specs
@@ -85,7 +85,7 @@ def test_a_setting_every_reading_method_shares_may_be_set() -> None:
 
 
 def test_stabiliser_settings_reach_every_run() -> None:
-    from mixgail.cli.experiments import parse_settings
+    from mixgail.experiments.settings import parse_settings
     from mixgail.experiments.presets import make_preset
     from mixgail.experiments.runner import make_specs
 

@@ -70,7 +70,7 @@ def test_options_that_do_not_fit_the_optimizer(algo, extra, message, data, tmp_p
 def test_experiment_set_reaches_the_optimizer() -> None:
     """`mixgail experiment --set optimizer=ppo` runs every method with PPO; a PPO setting
     without it is refused up front."""
-    from mixgail.cli.experiments import parse_settings
+    from mixgail.experiments.settings import parse_settings
     from mixgail.errors import MixgailError
     from mixgail.experiments.presets import make_preset
 

@@ -14,10 +14,10 @@ import typer
 from mixgail.cli import _load_commands, main
 from mixgail.cli.app import app
 from mixgail.config_fields import field_docs, help_text, option_name
-from mixgail.trainers.bc import BCConfig
+from mixgail.trainers.bc_config import BCConfig
 from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.factories import METHODS
-from mixgail.trainers.rl import ExpertConfig
+from mixgail.trainers.rl_config import ExpertConfig
 
 TRAIN_OPTIONS_BEFORE = (
     "--absorbing", "--address", "--algo", "--alpha", "--backend", "--bc-epochs", "--checkpoint-every",

@@ -145,7 +145,7 @@ def line_env() -> Iterator[str]:
 def test_a_new_env_is_found_by_id_presets_and_tables(line_env: str) -> None:
     from mixgail.experiments import presets
     from mixgail.experiments.datasets import default_expert_source
-    from mixgail.trainers.rl import EXPERT_PRESETS, ExpertConfig
+    from mixgail.trainers.rl_config import EXPERT_PRESETS, ExpertConfig
 
     assert line_env in mixgail_env_ids() and resolve_env_id("Line-v0") == line_env
     table3 = presets.make_preset("table3", line_env)

@@ -9,7 +9,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import mixgail  # noqa: F401  (registers the envs)
-from mixgail.envs.scripted import make_scripted_driver, pure_pursuit_steering
+from mixgail.envs.pursuit import pure_pursuit_steering
+from mixgail.envs.scripted import make_scripted_driver
 from mixgail.envs.track import build_track
 from mixgail.errors import MixgailError
 

@@ -112,10 +112,10 @@ def test_command_layout():
 
 
 def test_doctor_reports_fixes(monkeypatch):
-    from mixgail.envs.torcs import install
+    from mixgail.envs.torcs import doctor, install
 
     monkeypatch.setattr(install, "find_system_torcs", lambda: (None, None))
-    checks = {c.name: c for c in install.doctor(launch=False)}
+    checks = {c.name: c for c in doctor.doctor(launch=False)}
     assert not checks["torcs"].ok and checks["torcs"].fix == "apt-get install -y torcs"
     assert checks["torcs-data"].fix == "apt-get install -y torcs-data"
 

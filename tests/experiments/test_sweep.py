@@ -202,8 +202,10 @@ def test_expert_and_bc_runs_go_through_the_sweep(tmp_path: Path, data_dir: Path)
     import json
 
     from mixgail.errors import MixgailError
-    from mixgail.trainers.bc import BCConfig, train_bc
-    from mixgail.trainers.rl import ExpertConfig, train_expert
+    from mixgail.trainers.bc import train_bc
+    from mixgail.trainers.bc_config import BCConfig
+    from mixgail.trainers.rl import train_expert
+    from mixgail.trainers.rl_config import ExpertConfig
 
     expert = ExpertConfig.for_env("Pendulum-v1", steps=256, seed=1, num_envs=2, rollout_steps=64, eval_every=128,
                                   eval_episodes=1, checkpoint_every=128, hidden=(8,))

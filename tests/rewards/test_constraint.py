@@ -8,14 +8,9 @@ import torch
 
 import mixgail
 from mixgail.errors import MixgailError
-from mixgail.rewards.constraint import (
-    FORMS,
-    ConstraintReward,
-    FUSED_MAX_TWICE_POWER,
-    compile_kernel,
-    constraint_reward,
-    fused_twice_power,
-)
+from mixgail.rewards.constraint import ConstraintReward, constraint_reward
+from mixgail.rewards.cor_exact import FUSED_MAX_TWICE_POWER, compile_kernel, fused_twice_power
+from mixgail.rewards.forms import COR_FORMS
 
 
 def _sets(seed: int = 0, dim: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -36,7 +31,7 @@ def test_the_package_level_cor_separates_expert_from_negative_states() -> None:
     np.testing.assert_allclose(mixgail.ConstraintReward(expert, negative)(states), values, rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("form", COR_FORMS)
 def test_values_lie_in_open_unit_interval(form: str) -> None:
     expert, negative = _sets()
     queries = np.random.default_rng(1).normal(size=(500, 3)) * 4
@@ -54,7 +49,7 @@ def test_exactly_half_when_equidistant(form: str) -> None:
     assert cor[0] == 0.5
 
 
-@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("form", COR_FORMS)
 def test_above_half_nearer_the_expert_set(form: str) -> None:
     expert, negative = _sets()
     cor = constraint_reward(np.array([[2.0, 2.0, 2.0], [-2.0, -2.0, -2.0]]), expert, negative, form=form)

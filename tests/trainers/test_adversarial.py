@@ -226,7 +226,8 @@ def test_cor_absorbing_takes_the_absorbing_cor_from_the_datasets(tmp_path, pendu
 
 
 def test_every_seed_and_method_is_evaluated_on_the_same_episodes(tmp_path, pendulum_expert, pendulum_negative) -> None:
-    from mixgail.trainers.rl import ExpertConfig, train_expert
+    from mixgail.trainers.rl import train_expert
+    from mixgail.trainers.rl_config import ExpertConfig
 
     seen = []
     for algo, seed in (("gail", 0), ("mixgail", 7), ("mixgail-gradient", 11)):

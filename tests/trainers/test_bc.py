@@ -17,7 +17,8 @@ from mixgail.evaluation import eval_protocol
 from mixgail.errors import MixgailError
 from mixgail.logging import read_progress
 from mixgail.nets.policy import Policy
-from mixgail.trainers.bc import BC_COLUMNS, BCConfig, train_bc
+from mixgail.trainers.bc import BC_COLUMNS, train_bc
+from mixgail.trainers.bc_config import BCConfig
 
 
 def swing_up(obs: np.ndarray) -> np.ndarray:

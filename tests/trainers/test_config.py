@@ -9,13 +9,12 @@ import json
 
 import pytest
 
-from mixgail.algos.ppo import PPOConfig
-from mixgail.algos.trpo import TRPOConfig
+from mixgail.algos.configs import PPOConfig, TRPOConfig
 from mixgail.config_fields import field_docs, option_name
 from mixgail.errors import MixgailError
-from mixgail.trainers.bc import BCConfig
+from mixgail.trainers.bc_config import BCConfig
 from mixgail.trainers.config import AdversarialConfig
-from mixgail.trainers.rl import ExpertConfig
+from mixgail.trainers.rl_config import ExpertConfig
 
 CONFIGS = (AdversarialConfig, BCConfig, ExpertConfig, PPOConfig, TRPOConfig)
 

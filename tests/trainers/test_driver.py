@@ -249,7 +249,7 @@ def test_an_adversarial_checkpoint_keeps_its_layout_and_one_without_the_optimize
 
 
 def _expert(env: str, steps: int):
-    from mixgail.trainers.rl import ExpertConfig
+    from mixgail.trainers.rl_config import ExpertConfig
 
     # anneal_lr off: the annealed rate depends on the budget, which the killed run had smaller.
     return ExpertConfig.for_env(env, algo="ppo", steps=steps, seed=3, num_envs=2, rollout_steps=64, eval_every=128,

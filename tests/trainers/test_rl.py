@@ -7,7 +7,8 @@ from mixgail.errors import MixgailError
 from mixgail.evaluation import evaluate
 from mixgail.logging import TIME_PREFIX, read_progress
 from mixgail.nets.policy import Policy
-from mixgail.trainers.rl import ExpertConfig, train_expert
+from mixgail.trainers.rl import train_expert
+from mixgail.trainers.rl_config import ExpertConfig
 
 
 def tiny(algo, **kw):

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mixgail.algos.configs import DEFAULT_ENT_COEF, DEFAULT_MIN_LOG_STD  # re-exported: defined here first
+from mixgail.algos.configs import DEFAULT_ENT_COEF, DEFAULT_MIN_LOG_STD
 from mixgail.data.demonstrations import Demonstrations
 from mixgail.errors import MixgailError
 from mixgail.nets.actor import GaussianActor

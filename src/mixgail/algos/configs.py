@@ -3,8 +3,8 @@
 
 Their modules (:mod:`mixgail.algos.ppo`, :mod:`mixgail.algos.trpo`, :mod:`mixgail.algos.bc`)
 import torch, which takes seconds; the config dataclasses of the trainers and the CLI's
-``--help`` (options generated from their fields) need only these, so they live here and are
-re-exported there.
+``--help`` (options generated from their fields) need only these, so they live here, and
+those modules import them from here.
 """
 
 from __future__ import annotations

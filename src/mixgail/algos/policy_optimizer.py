@@ -16,8 +16,9 @@ from typing import Any, Protocol
 
 import torch
 
-from mixgail.algos.ppo import PPOBatch, PPOConfig, ppo_update
-from mixgail.algos.trpo import TRPOConfig, trpo_step
+from mixgail.algos.configs import PPOConfig, TRPOConfig
+from mixgail.algos.ppo import PPOBatch, ppo_update
+from mixgail.algos.trpo import trpo_step
 from mixgail.nets.actor import GaussianActor
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import torch
 
-from mixgail.algos.configs import PPOConfig  # re-exported: defined here first
+from mixgail.algos.configs import PPOConfig
 from mixgail.algos.critic_fit import explained_variance
 from mixgail.errors import MixgailError
 from mixgail.nets.actor import GaussianActor

@@ -21,7 +21,7 @@ import torch
 from torch import nn
 from torch.nn.utils import parameters_to_vector
 
-from mixgail.algos.configs import TRPOConfig  # re-exported: defined here first
+from mixgail.algos.configs import TRPOConfig
 from mixgail.nets.actor import GaussianActor
 
 

@@ -12,11 +12,9 @@ from pathlib import Path
 
 import typer
 
-from mixgail.progress import console_progress, pairs_sink
-
 __all__ = [
-    "console_progress", "file_stamp", "finished_message", "nothing_to_do", "pairs_sink",
-    "quiet_nothing_to_train", "quiet_option", "report_interrupt",
+    "file_stamp", "finished_message", "nothing_to_do", "quiet_nothing_to_train", "quiet_option",
+    "report_interrupt",
 ]  # fmt: skip
 
 QUIET_HELP = "No progress bar or progress lines (stderr)."

@@ -9,8 +9,9 @@ import numpy as np
 import typer
 
 from mixgail.cli.app import app
-from mixgail.cli.console import console_progress, pairs_sink, quiet_option
+from mixgail.cli.console import quiet_option
 from mixgail.errors import MixgailError
+from mixgail.progress import console_progress, pairs_sink
 
 if TYPE_CHECKING:
     from mixgail.data.score_reference import ScoreReference

@@ -8,7 +8,7 @@ import typer
 
 from mixgail.cli.app import app
 from mixgail.cli.console import quiet_option
-from mixgail.experiments.settings import SET_BY_EXPERIMENT, parse_grid, parse_settings  # noqa: F401  (importable from here)
+from mixgail.experiments.settings import parse_grid, parse_settings
 
 
 def _demo_quick_help() -> str:

@@ -1,7 +1,8 @@
 """`mixgail expert`: train a PPO or TRPO policy on the env's true reward.
 
-Every setting is an option generated from :class:`~mixgail.trainers.rl.ExpertConfig`'s fields
-(:mod:`mixgail.cli.options`); one not given keeps the env's preset, else the config's default.
+Every setting is an option generated from
+:class:`~mixgail.trainers.rl_config.ExpertConfig`'s fields (:mod:`mixgail.cli.options`); one not
+given keeps the env's preset, else the config's default.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ import typer
 
 from mixgail.cli.app import app
 from mixgail.cli.console import (
-    console_progress,
     file_stamp,
     finished_message,
     nothing_to_do,
@@ -24,6 +24,7 @@ from mixgail.cli.console import (
 from mixgail.cli.options import config_command, config_options, settings_dict
 from mixgail.errors import MixgailError
 from mixgail.outputs import claim_output
+from mixgail.progress import console_progress
 from mixgail.trainers.rl_config import ExpertConfig  # not trainers.rl: torch (seconds) only when training
 
 

@@ -1,10 +1,11 @@
 """`mixgail train --algo gail|mixgail|mixgail-gradient|bc ...`.
 
 Every setting is an option generated from the config's fields (:mod:`mixgail.cli.options`):
-:class:`~mixgail.trainers.config.AdversarialConfig`'s, then :class:`~mixgail.trainers.bc.BCConfig`'s
-own, each with its docstring as the help. The command line becomes :class:`TrainOptions`,
-which checks the combinations of options; the config it builds checks every value (one
-place, :meth:`AdversarialConfig.validate`). The command then calls one library function:
+:class:`~mixgail.trainers.config.AdversarialConfig`'s, then
+:class:`~mixgail.trainers.bc_config.BCConfig`'s own, each with its docstring as the help. The
+command line becomes :class:`TrainOptions`, which checks the combinations of options; the
+config it builds checks every value (one place, :meth:`AdversarialConfig.validate`). The
+command then calls one library function:
 :func:`mixgail.trainers.bc.train_bc` for ``bc``, and
 ``mixgail.trainers.adversarial.train_adversarial(config, out_dir, resume=...)`` for the
 adversarial methods.
@@ -21,7 +22,6 @@ import typer
 from mixgail.cli.app import app
 from mixgail.cli.console import (
     checkpoint_env_steps,
-    console_progress,
     file_stamp,
     finished_message,
     nothing_to_do,
@@ -34,6 +34,7 @@ from mixgail.config_fields import option_name
 from mixgail.errors import MixgailError
 from mixgail.locking import OutputLock
 from mixgail.outputs import claim_output
+from mixgail.progress import console_progress
 from mixgail.trainers.bc_config import BCConfig  # not trainers.bc: torch (seconds) only when training
 from mixgail.trainers.config import AdversarialConfig
 from mixgail.trainers.factories import METHODS

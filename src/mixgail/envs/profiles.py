@@ -19,7 +19,7 @@ mixgail runs with tuned settings in one place below it (both in :mod:`mixgail.en
 without a profile gets :class:`EnvProfile` with every field None: the generic defaults.
 
 The per-env tables that came before profiles (``presets.DEFAULT_STEPS``,
-``rl.EXPERT_PRESETS``, ...) remain as :class:`ProfileTable` views: reading one reads the
+``rl_config.EXPERT_PRESETS``, ...) remain as :class:`ProfileTable` views: reading one reads the
 profiles, and writing one (``monkeypatch.setitem`` in tests) writes the profile.
 """
 

@@ -1,10 +1,10 @@
 """Top-view ``rgb_array`` renderer shared by the envs, and the caption strip of a drive's frames.
 
 Drawing only: driving an episode and writing it to GIF / MP4 is :mod:`mixgail.drive`, which
-sits above the envs, their drivers and the policies (importing it here would close a cycle;
-its names are still served from here, see ``__getattr__`` below). Drawing uses Pillow only (no window, no pygame). The track itself (surface, walls, start and
-finish lines) does not change between frames, so it is drawn once per (track, size, view) and
-cached; each frame pastes the cars, rays and trail on a copy.
+sits above the envs, their drivers and the policies. Drawing uses Pillow only (no window, no
+pygame). The track itself (surface, walls, start and finish lines) does not change between
+frames, so it is drawn once per (track, size, view) and cached; each frame pastes the cars,
+rays and trail on a copy.
 
 Colours: grass green background, grey drivable surface, light walls, a white start line and a
 black-and-white finish line (open tracks), a red car (others orange), yellow sensor rays, a
@@ -29,9 +29,6 @@ __all__ = [
     "caption_frame",
     "render_top_view",
 ]
-
-_MOVED_TO_DRIVE = frozenset({"DriveRecord", "drive_title", "record_drive", "record_policy_gif", "write_animation"})
-"""Names that lived here before :mod:`mixgail.drive` held them; still importable from here."""
 
 GRASS = (52, 102, 52)
 ASPHALT = (92, 92, 96)
@@ -200,13 +197,3 @@ def caption_frame(frame: np.ndarray, text: str) -> np.ndarray:
     strip = Image.new("RGB", (frame.shape[1], CAPTION_PX), (24, 24, 24))
     ImageDraw.Draw(strip).text((4, 2), text, fill=(240, 240, 240), font=_caption_font())
     return np.concatenate([np.asarray(strip, dtype=np.uint8), frame], axis=0)
-
-
-def __getattr__(name: str) -> Any:
-    # The old home of the drive and animation names (PEP 562): served on first use, so that
-    # this module, which the envs import, never imports the drives that use the envs.
-    if name in _MOVED_TO_DRIVE:
-        import mixgail.drive
-
-        return getattr(mixgail.drive, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

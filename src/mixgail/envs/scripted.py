@@ -19,11 +19,9 @@ import gymnasium as gym
 import numpy as np
 
 from mixgail.envs.profiles import EnvProfile, env_profile, profiles
-from mixgail.envs.pursuit import pure_pursuit_steering  # re-exported: it was defined here first
-from mixgail.envs.rccar_driver import RCCarScriptedDriver  # re-exported: it was defined here first
 from mixgail.errors import MixgailError
 
-__all__ = ["RCCarScriptedDriver", "driver_profile", "make_scripted_driver", "pure_pursuit_steering"]
+__all__ = ["driver_profile", "make_scripted_driver"]
 
 Driver = Callable[[np.ndarray], np.ndarray]
 

@@ -162,7 +162,8 @@ def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict |
     test draw chooses on its own block, mixgail/experiments/stage.py). ``choice``: ``auto`` (the
     env profile's source), ``scripted``, ``ppo`` or a checkpoint path; the choice is recorded in
     ``data_dir/expert_source.json`` and a directory made by another source is refused."""
-    from mixgail.trainers.rl import ExpertConfig, train_expert
+    from mixgail.trainers.rl import train_expert
+    from mixgail.trainers.rl_config import ExpertConfig
 
     source = resolve_expert_source(env, choice)
     check_expert_source(data_dir, env, source)
@@ -193,7 +194,8 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     mode is unknown (mixgail/data/failure.py)."""
     from mixgail.evaluation import evaluate
     from mixgail.nets.policy import Policy
-    from mixgail.trainers.rl import ExpertConfig, train_expert
+    from mixgail.trainers.rl import train_expert
+    from mixgail.trainers.rl_config import ExpertConfig
 
     record = data_dir / "negative_source.json"
     if record.exists():

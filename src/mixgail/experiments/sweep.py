@@ -58,7 +58,8 @@ def _train_adversarial(fields: dict[str, Any], run_dir: Path, resume: bool) -> d
 
 def _train_expert(fields: dict[str, Any], run_dir: Path, resume: bool) -> dict[str, float]:
     from mixgail.trainers.driver import train_or_resume
-    from mixgail.trainers.rl import ExpertConfig, ExpertTrainer
+    from mixgail.trainers.rl import ExpertTrainer
+    from mixgail.trainers.rl_config import ExpertConfig
 
     return train_or_resume(ExpertTrainer(ExpertConfig.from_dict(fields), run_dir), resume)
 
@@ -66,7 +67,8 @@ def _train_expert(fields: dict[str, Any], run_dir: Path, resume: bool) -> dict[s
 def _train_bc(fields: dict[str, Any], run_dir: Path, resume: bool) -> dict[str, float]:
     import dataclasses
 
-    from mixgail.trainers.bc import BCConfig, train_bc
+    from mixgail.trainers.bc import train_bc
+    from mixgail.trainers.bc_config import BCConfig
 
     names = {f.name for f in dataclasses.fields(BCConfig)}
     unknown = set(fields) - names - {"algo"}  # BCConfig.to_dict() adds algo = bc

@@ -68,22 +68,9 @@ import numpy as np
 import torch
 
 from mixgail.errors import MixgailError
-from mixgail.rewards.cor_exact import (  # re-exported: these names were defined here first
-    FASTMATH,
-    FASTMATH_SOURCE,
-    FUSED_MAX_TWICE_POWER,
-    FUSED_MIN_SUM,
-    FusedLayout,
-    compile_kernel,
-    fused_kernel_sums,
-    fused_twice_power,
-    padded_rows,
-    run_on_torch_threads,
-    unrolled_dot_source,
-)
+from mixgail.rewards.cor_exact import FusedLayout, fused_kernel_sums, fused_twice_power
 from mixgail.rewards.cor_knn import ClusterIndex, default_probe
-from mixgail.rewards.forms import COR_FORMS as FORMS  # re-exported: FORMS and METHODS were defined here first
-from mixgail.rewards.forms import COR_METHODS as METHODS
+from mixgail.rewards.forms import COR_FORMS, COR_METHODS
 
 DEFAULT_MAX_ERROR = 0.01
 """knn's default budget of max |CoR error| against exact (``max_error``, docs/cor.md)."""
@@ -122,8 +109,8 @@ def resolve_method(method: str, form: str, num_states: int) -> str:
         form: the CoR form (knn computes kernel-ratio only).
         num_states: ``|s_E| + |s_N|``.
     """
-    if method not in METHODS:
-        raise MixgailError(f"unknown CoR method {method!r}; known methods: {', '.join(METHODS)}")
+    if method not in COR_METHODS:
+        raise MixgailError(f"unknown CoR method {method!r}; known methods: {', '.join(COR_METHODS)}")
     if method == "auto":
         return "knn" if form == "kernel-ratio" and num_states > AUTO_KNN_MIN_STATES else "exact"
     if method == "knn" and form != "kernel-ratio":
@@ -230,10 +217,10 @@ class ConstraintReward:
     ) -> None:
         if not (isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha > 0):
             raise MixgailError(f"alpha must be a finite number > 0, got {alpha!r}")
-        if form not in FORMS:
-            raise MixgailError(f"unknown CoR form {form!r}; known forms: {', '.join(FORMS)}")
-        if method not in METHODS:
-            raise MixgailError(f"unknown CoR method {method!r}; known methods: {', '.join(METHODS)}")
+        if form not in COR_FORMS:
+            raise MixgailError(f"unknown CoR form {form!r}; known forms: {', '.join(COR_FORMS)}")
+        if method not in COR_METHODS:
+            raise MixgailError(f"unknown CoR method {method!r}; known methods: {', '.join(COR_METHODS)}")
         expert = _as_tensor(expert_states, "expert_states", torch.float64)
         negative = _as_tensor(negative_states, "negative_states", torch.float64)
         if len(expert) == 0 or len(negative) == 0:

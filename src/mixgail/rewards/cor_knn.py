@@ -316,7 +316,7 @@ class ClusterIndex:
     @property
     def layout(self) -> FusedLayout:
         """The set's states in its principal frame, in cluster order: a :class:`FusedLayout`,
-        so exact sums (:func:`mixgail.rewards.constraint.fused_kernel_sums`) run on it too."""
+        so exact sums (:func:`mixgail.rewards.cor_exact.fused_kernel_sums`) run on it too."""
         assert self._layout is not None  # set by build / from_state_dict
         return self._layout
 

@@ -3,8 +3,8 @@ the targets of the discriminator's gradient penalty.
 
 :mod:`mixgail.rewards.constraint` and :mod:`mixgail.rewards.gail` import torch (and numba),
 which takes seconds; :class:`~mixgail.trainers.config.AdversarialConfig` checks its values
-against these names, and the CLI's ``--help`` builds on that config, so they live here (both
-modules re-export them: ``constraint.FORMS`` / ``METHODS``, ``gail.REWARD_FORMS``).
+against these names, and the CLI's ``--help`` builds on that config, so they live here, and
+both modules import them from here.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 
 from mixgail.errors import MixgailError
-from mixgail.rewards.forms import REWARD_FORMS  # re-exported: defined here first
+from mixgail.rewards.forms import REWARD_FORMS
 
 
 def gail_reward(logits: torch.Tensor, form: str = "-logD") -> torch.Tensor:

@@ -15,7 +15,7 @@ the true reward every ``eval_every`` gradient steps (and before the first one) w
 - ``checkpoint.pt``: the resumable state after the last row (``--resume`` continues from it).
 
 The settings, :class:`BCConfig`, live in :mod:`mixgail.trainers.bc_config` (free of torch, for
-the CLI's ``--help``) and are re-exported here.
+the CLI's ``--help``).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from mixgail.trainers.driver import (
     check_same_config,
     train_or_resume,
 )
-from mixgail.trainers.bc_config import BCConfig  # re-exported: defined here first
+from mixgail.trainers.bc_config import BCConfig
 
 CHECKPOINT_FILE = "checkpoint.pt"
 """A BC run's resumable checkpoint, in its run directory."""

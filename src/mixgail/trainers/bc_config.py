@@ -1,8 +1,8 @@
 """The settings of a behaviour-cloning run (``mixgail train --algo bc``): :class:`BCConfig`.
 
-The run (:mod:`mixgail.trainers.bc`, which re-exports the config) imports torch, which takes
-seconds; ``mixgail train --help`` is generated from this config's fields
-(:mod:`mixgail.cli.options`), so the config lives here, free of torch, scipy and numba.
+The run (:mod:`mixgail.trainers.bc`) imports torch, which takes seconds; ``mixgail train
+--help`` is generated from this config's fields (:mod:`mixgail.cli.options`), so the config
+lives here, free of torch, scipy and numba.
 """
 
 from __future__ import annotations

@@ -5,8 +5,8 @@ Every hyperparameter is a field with a docstring, declared once: the docstring i
 :meth:`AdversarialConfig.validate` is the one place its value is checked, and the messages
 name the option (:func:`mixgail.config_fields.option_name`). The config is frozen
 (``dataclasses.replace`` makes a changed copy); values derived from fields are properties,
-among them the policy optimisers' settings as :class:`~mixgail.algos.trpo.TRPOConfig` /
-:class:`~mixgail.algos.ppo.PPOConfig` views. The resolved config is written flat to
+among them the policy optimisers' settings as :class:`~mixgail.algos.configs.TRPOConfig` /
+:class:`~mixgail.algos.configs.PPOConfig` views. The resolved config is written flat to
 ``config.json`` next to the results, so that reports read files, not code.
 """
 

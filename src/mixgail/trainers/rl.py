@@ -6,7 +6,7 @@ critic fit (TRPO). Evaluation, checkpoints and the log are the run driver's
 (:mod:`mixgail.trainers.driver`). The per-iteration helpers live in
 :mod:`mixgail.trainers.common`, shared with the adversarial trainers. The settings,
 :class:`ExpertConfig`, live in :mod:`mixgail.trainers.rl_config` (free of torch, for the
-CLI's ``--help``) and are re-exported here.
+CLI's ``--help``).
 
 Outputs in ``out_dir``: ``config.json``, ``progress.csv``, ``tb/`` (TensorBoard),
 ``checkpoints/policy_<env_steps>.pt`` every ``checkpoint_every`` env steps (starting with the
@@ -51,7 +51,7 @@ from mixgail.trainers.driver import (
     StateParts,
     train_or_resume,
 )
-from mixgail.trainers.rl_config import ALGOS, EXPERT_PRESETS, ExpertConfig  # re-exported: defined here first
+from mixgail.trainers.rl_config import ExpertConfig
 from mixgail.trainers.rollouts import OwnEnv
 
 STATE_KIND = "expert_state"

@@ -1,8 +1,8 @@
 """The settings of ``mixgail expert``: :class:`ExpertConfig` (PPO or TRPO on the true reward).
 
-The trainer (:mod:`mixgail.trainers.rl`, which re-exports everything here) imports torch,
-which takes seconds; ``mixgail expert --help`` is generated from this config's fields
-(:mod:`mixgail.cli.options`), so the config lives here, free of torch, scipy and numba.
+The trainer (:mod:`mixgail.trainers.rl`) imports torch, which takes seconds; ``mixgail
+expert --help`` is generated from this config's fields (:mod:`mixgail.cli.options`), so the
+config lives here, free of torch, scipy and numba.
 """
 
 from __future__ import annotations

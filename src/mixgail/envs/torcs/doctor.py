@@ -1,8 +1,7 @@
 """``mixgail torcs doctor``: what of TORCS is installed, what is missing, and whether it runs.
 
 It sits above the env (its last check launches ``mixgail/Torcs-v0``), which itself uses the
-lookups of :mod:`mixgail.envs.torcs.install`; ``install.doctor`` and ``install.Check`` still
-name the two functions below.
+lookups of :mod:`mixgail.envs.torcs.install`.
 """
 
 from __future__ import annotations

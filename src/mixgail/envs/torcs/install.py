@@ -306,13 +306,3 @@ def install(source: Path | None = None, force: bool = False, log=print) -> Torcs
     else:
         log(f"bridge robot up to date: {robot}")
     return find_torcs()
-
-
-def __getattr__(name: str):
-    # ``doctor`` and ``Check`` moved to mixgail.envs.torcs.doctor, which launches the env (and
-    # the env imports this module); they are still served from here (PEP 562).
-    if name in ("Check", "doctor"):
-        from mixgail.envs.torcs import doctor
-
-        return getattr(doctor, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
