@@ -22,8 +22,8 @@ import numpy as np
 
 from mixgail.data.collect import DemoSource, collect_demonstrations
 from mixgail.data.failure import FailureRule
-from mixgail.data.score_reference import reference_from_driver
 from mixgail.envs.make import make_vec_env
+from mixgail.evaluation import reference_from_driver
 
 ENV = "MountainCarContinuous-v0"
 EVAL_SEEDS = tuple(range(2_000_000, 2_000_010))

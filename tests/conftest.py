@@ -10,9 +10,8 @@ import dataclasses
 
 from mixgail.data.collect import DemoSource, collect_demonstrations
 from mixgail.data.demonstrations import Demonstrations
-from mixgail.data.score_reference import reference_from_driver
 from mixgail.envs.make import make_vec_env
-from mixgail.evaluation import eval_protocol
+from mixgail.evaluation import eval_protocol, reference_from_driver
 
 PENDULUM = "Pendulum-v1"
 

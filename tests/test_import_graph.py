@@ -192,6 +192,8 @@ REMOVED = [
     ("mixgail.cli.console", "console_progress"),
     ("mixgail.cli.console", "pairs_sink"),
     ("mixgail.cli.experiments", "SET_BY_EXPERIMENT"),
+    ("mixgail.data.score_reference", "measure_score_reference"),
+    ("mixgail.data.score_reference", "reference_from_driver"),
 ]
 
 

@@ -5,7 +5,8 @@ list of episodes, one per reset seed in :attr:`EvalProtocol.seeds` (``EVAL_SEED`
 ``EVAL_SEED + 1``, ...), independent of the training ``--seed``. Policies act with their mean
 action and a frozen normaliser, in an env instance of their own. Curves then differ by
 policy, not by the luck of the start states, and scores from different runs can be compared
-and pooled. The same protocol scores the expert and a random policy once per dataset (the
+and pooled. The same protocol scores the expert and a random policy once per dataset
+(:func:`measure_score_reference`, recorded as a
 :class:`mixgail.data.score_reference.ScoreReference`), which fixes the score scale.
 """
 
@@ -13,11 +14,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
+from mixgail.data.score_reference import ExpertSource, ScoreReference
 from mixgail.envs.make import EnvSource, check_env_source, make_vec_env, resolve_env_id
 from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
@@ -191,3 +194,51 @@ def random_driver(seed: int = EVAL_SEED) -> Callable[[gym.vector.VectorEnv], Dri
         return lambda obs: rng.uniform(low, high, size=(len(obs), len(low))).astype(np.float32)
 
     return make_driver
+
+
+# -- the score reference of an expert dataset (mixgail.data.score_reference) -----------------
+def measure_score_reference(
+    env_id: str,
+    source: ExpertSource,
+    eval_seeds: tuple[int, ...],
+    env_kwargs: dict[str, Any] | None = None,
+) -> ScoreReference:
+    """Re-run ``source`` deterministically and a random policy on ``eval_seeds``."""
+    make_driver, policy = _expert_driver(env_id, source)
+    return reference_from_driver(env_id, make_driver, source.name, eval_seeds, env_kwargs, policy)
+
+
+def reference_from_driver(
+    env_id: str,
+    make_driver: Callable[[gym.vector.VectorEnv], Driver],
+    source: str,
+    eval_seeds: tuple[int, ...],
+    env_kwargs: dict[str, Any] | None = None,
+    policy: Any = None,
+) -> ScoreReference:
+    """The reference of any expert driver (``make_driver(env) -> driver``; a ``policy`` whose
+    normaliser the driver uses goes to the rollout), named ``source``."""
+    expert = run_episodes(env_id, make_driver, eval_seeds, env_kwargs, policy=policy)
+    random = run_episodes(env_id, random_driver(), eval_seeds, env_kwargs)
+    return ScoreReference(
+        expert_return=float(expert["return_mean"]),
+        random_return=float(random["return_mean"]),
+        eval_seeds=tuple(int(s) for s in eval_seeds),
+        source=source,
+        expert_returns=tuple(float(r) for r in expert["returns"]),
+        random_returns=tuple(float(r) for r in random["returns"]),
+    )
+
+
+def _expert_driver(env_id: str, source: ExpertSource) -> tuple[Callable[[gym.vector.VectorEnv], Driver], Any]:
+    if source.kind == "scripted":
+        from mixgail.envs.scripted import make_scripted_driver
+
+        return (lambda env: make_scripted_driver(env, noise=0.0, speed_scale=source.speed_scale, seed=0)), None
+    from mixgail.nets.policy import Policy
+
+    path = Path(source.path)
+    if not path.is_file():
+        raise MixgailError(f"the expert source {path} does not exist; cannot re-run it for the score reference")
+    policy = Policy.load(path, env_id=env_id)
+    return (lambda env: (lambda obs: policy.act(np.asarray(obs, np.float32), deterministic=True))), policy

@@ -11,9 +11,8 @@ import pytest
 
 from mixgail.data.collect import DemoSource, collect_demonstrations
 from mixgail.data.demonstrations import Demonstrations
-from mixgail.data.score_reference import reference_from_driver
 from mixgail.envs.make import make_vec_env
-from mixgail.evaluation import eval_protocol
+from mixgail.evaluation import eval_protocol, reference_from_driver
 from mixgail.errors import MixgailError
 from mixgail.logging import read_progress
 from mixgail.nets.policy import Policy

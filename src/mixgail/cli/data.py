@@ -167,7 +167,8 @@ def add_reference(
     """Measure the dataset's score reference (R_expert, R_random on the env's evaluation
     episodes) and store it in its metadata.json."""
     from mixgail.data.demonstrations import load_demonstrations, store_score_reference
-    from mixgail.data.score_reference import ExpertSource, measure_score_reference, source_from_record
+    from mixgail.data.score_reference import ExpertSource, source_from_record
+    from mixgail.evaluation import measure_score_reference
     from mixgail.evaluation import eval_protocol
 
     demos = load_demonstrations(path, label="expert")  # a Minari dataset without a label: expert data

@@ -438,7 +438,8 @@ def collect(
     try:
         source = make_source(env, env_id, policy, noise, speed_scale, deterministic, seed)
         if label == "expert" and score_reference:  # measured first: it tells the expert's successes (failure.py)
-            from mixgail.data.score_reference import ExpertSource, measure_score_reference
+            from mixgail.data.score_reference import ExpertSource
+            from mixgail.evaluation import measure_score_reference
             from mixgail.evaluation import eval_protocol
 
             protocol = eval_protocol(env_id) if eval_seed is None else eval_protocol(env_id, first_seed=eval_seed)

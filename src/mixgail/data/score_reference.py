@@ -12,26 +12,21 @@ evaluated on (:class:`mixgail.evaluation.EvalProtocol`):
 So the expert scores 1.0 on its own reference by construction (exactly, for deterministic
 envs: the same driver on the same start states), and every run that uses the dataset shares
 one scale. The reference lives in the dataset's ``metadata.json`` under
-``mixgail.score_reference`` and is copied into each run's ``config.json``.
+``mixgail.score_reference`` and is copied into each run's ``config.json``. This module holds
+the record only (datasets load without the envs); :func:`mixgail.evaluation.measure_score_reference`
+measures it.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from mixgail.errors import MixgailError
-
-if TYPE_CHECKING:  # kept light: datasets load without torch or the envs
-    import gymnasium as gym
-
-    from mixgail.data.rollout import Driver
 
 
 @dataclass(frozen=True)
@@ -177,52 +172,3 @@ def source_from_record(recorded: str) -> ExpertSource | None:
     if m := _CHECKPOINT.match(recorded):
         return ExpertSource("checkpoint", path=m.group(1))
     return None
-
-
-def measure_score_reference(
-    env_id: str,
-    source: ExpertSource,
-    eval_seeds: tuple[int, ...],
-    env_kwargs: dict[str, Any] | None = None,
-) -> ScoreReference:
-    """Re-run ``source`` deterministically and a random policy on ``eval_seeds``."""
-    make_driver, policy = _expert_driver(env_id, source)
-    return reference_from_driver(env_id, make_driver, source.name, eval_seeds, env_kwargs, policy)
-
-
-def reference_from_driver(
-    env_id: str,
-    make_driver: Callable[[gym.vector.VectorEnv], Driver],
-    source: str,
-    eval_seeds: tuple[int, ...],
-    env_kwargs: dict[str, Any] | None = None,
-    policy: Any = None,
-) -> ScoreReference:
-    """The reference of any expert driver (``make_driver(env) -> driver``; a ``policy`` whose
-    normaliser the driver uses goes to the rollout), named ``source``."""
-    from mixgail.evaluation import random_driver, run_episodes
-
-    expert = run_episodes(env_id, make_driver, eval_seeds, env_kwargs, policy=policy)
-    random = run_episodes(env_id, random_driver(), eval_seeds, env_kwargs)
-    return ScoreReference(
-        expert_return=float(expert["return_mean"]),
-        random_return=float(random["return_mean"]),
-        eval_seeds=tuple(int(s) for s in eval_seeds),
-        source=source,
-        expert_returns=tuple(float(r) for r in expert["returns"]),
-        random_returns=tuple(float(r) for r in random["returns"]),
-    )
-
-
-def _expert_driver(env_id: str, source: ExpertSource) -> tuple[Callable[[gym.vector.VectorEnv], Driver], Any]:
-    if source.kind == "scripted":
-        from mixgail.envs.scripted import make_scripted_driver
-
-        return (lambda env: make_scripted_driver(env, noise=0.0, speed_scale=source.speed_scale, seed=0)), None
-    from mixgail.nets.policy import Policy
-
-    path = Path(source.path)
-    if not path.is_file():
-        raise MixgailError(f"the expert source {path} does not exist; cannot re-run it for the score reference")
-    policy = Policy.load(path, env_id=env_id)
-    return (lambda env: (lambda obs: policy.act(np.asarray(obs, np.float32), deterministic=True))), policy

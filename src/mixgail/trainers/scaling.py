@@ -12,9 +12,9 @@ from __future__ import annotations
 from typing import Any
 
 from mixgail.data.demonstrations import Demonstrations
-from mixgail.data.score_reference import ScoreReference, measure_score_reference, source_from_record
+from mixgail.data.score_reference import ScoreReference, source_from_record
 from mixgail.errors import MixgailError
-from mixgail.evaluation import EvalProtocol
+from mixgail.evaluation import EvalProtocol, measure_score_reference
 
 
 def score_reference_for_run(
