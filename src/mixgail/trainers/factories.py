@@ -29,9 +29,14 @@ if TYPE_CHECKING:
     from mixgail.algos.weights import WeightSchedule
     from mixgail.data.demonstrations import Demonstrations
     from mixgail.rewards.term import RewardTerm
-    from mixgail.trainers.config import AdversarialConfig
 
-TermFactory = Callable[["AdversarialConfig", "Demonstrations", "Demonstrations | None"], "RewardTerm"]
+RunConfig = Any
+"""The run's :class:`mixgail.trainers.config.AdversarialConfig`, passed to every factory here and
+in :mod:`mixgail.trainers.optimizers`, which read its settings. Not imported, not even for type
+checking: the config checks its values against these tables (:data:`METHODS`, :data:`TERMS`,
+``OPTIMIZERS``), so they sit below it (docs/DESIGN.md, "Conventions")."""
+
+TermFactory = Callable[[RunConfig, "Demonstrations", "Demonstrations | None"], "RewardTerm"]
 """(config, expert, negative) -> the run's term (negative None for a method without negatives)."""
 
 
@@ -41,13 +46,13 @@ class DiscLoss(Protocol):
         """The scalar loss of one discriminator minibatch; logits (M,) each."""
 
 
-def _make_gail(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
+def _make_gail(config: RunConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
     from mixgail.rewards.gail_term import GailTerm
 
     return GailTerm(config.reward_form, config.absorbing, config.gamma)
 
 
-def _make_cor(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
+def _make_cor(config: RunConfig, expert: Demonstrations, negative: Demonstrations | None) -> RewardTerm:
     if negative is None:
         raise MixgailError("the cor reward term needs a negative dataset (--negative PATH)")
     from mixgail.rewards.constraint import ConstraintReward
@@ -91,7 +96,7 @@ class MethodSpec:
 
     terms: tuple[str, ...]
     """Reward terms (names in :data:`TERMS`) = critic heads, in the order of the advantage sum."""
-    make_weights: Callable[[AdversarialConfig], WeightSchedule]
+    make_weights: Callable[[RunConfig], WeightSchedule]
     """The run's weight schedule ``{term: weight}`` (and eta)."""
     disc_loss: DiscLoss = _plain_loss
     """The discriminator's minibatch loss."""
@@ -110,8 +115,8 @@ class MethodSpec:
     """Whether the conditional eta rule applies (it needs the critic of the eta-weighted term)."""
 
 
-def _eta_weights(term: str | None) -> Callable[[AdversarialConfig], WeightSchedule]:
-    def make(config: AdversarialConfig) -> WeightSchedule:
+def _eta_weights(term: str | None) -> Callable[[RunConfig], WeightSchedule]:
+    def make(config: RunConfig) -> WeightSchedule:
         return EtaWeights(term, config.eta0, str(config.eta_schedule), config.eta_decay)
 
     return make
@@ -152,7 +157,7 @@ def check_terms(terms: tuple[str, ...]) -> None:
         raise MixgailError(f"reward terms named twice in {', '.join(terms)}")
 
 
-def make_disc_stabilisers(config: AdversarialConfig) -> dict[str, Any]:
+def make_disc_stabilisers(config: RunConfig) -> dict[str, Any]:
     """The discriminator fit's stabilisers that ``config`` switches on, as keyword arguments of
     :class:`mixgail.algos.discriminator_fit.DiscriminatorFit` (``penalty``, ``replay``,
     ``gate``; one left out is off). The same for every method; docs/discriminator.md."""
@@ -168,7 +173,7 @@ def make_disc_stabilisers(config: AdversarialConfig) -> dict[str, Any]:
     return parts
 
 
-def make_terms(config: AdversarialConfig, expert: Demonstrations, negative: Demonstrations | None) -> list[RewardTerm]:
+def make_terms(config: RunConfig, expert: Demonstrations, negative: Demonstrations | None) -> list[RewardTerm]:
     """The run's reward terms, in the method's order."""
     terms = method_spec(config.algo).terms
     check_terms(terms)

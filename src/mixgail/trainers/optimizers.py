@@ -11,29 +11,30 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from mixgail.trainers.factories import RunConfig
+
 # The optimisers import torch, which takes seconds; the factories import them when they run,
 # so that AdversarialConfig, which reads OPTIMIZERS, and with it the CLI's --help stay free of it.
 if TYPE_CHECKING:
     from mixgail.algos.policy_optimizer import PolicyOptimizer
     from mixgail.nets.actor import GaussianActor
-    from mixgail.trainers.config import AdversarialConfig
 
 
 @dataclass(frozen=True)
 class OptimizerEntry:
     fields: tuple[str, ...]
     """AdversarialConfig fields that only this optimiser reads."""
-    make: Callable[[AdversarialConfig, GaussianActor], PolicyOptimizer]
+    make: Callable[[RunConfig, GaussianActor], PolicyOptimizer]
     """Build the optimiser for a run, bound to its actor."""
 
 
-def _make_trpo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+def _make_trpo(config: RunConfig, actor: GaussianActor) -> PolicyOptimizer:
     from mixgail.algos.policy_optimizer import TRPOOptimizer
 
     return TRPOOptimizer(actor, config.trpo)
 
 
-def _make_ppo(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+def _make_ppo(config: RunConfig, actor: GaussianActor) -> PolicyOptimizer:
     from mixgail.algos.policy_optimizer import PPOOptimizer
 
     # seed + 3: the discriminator and critic generators use seed + 1 and seed + 2.
@@ -48,6 +49,6 @@ OPTIMIZERS: dict[str, OptimizerEntry] = {
 }
 
 
-def make_policy_optimizer(config: AdversarialConfig, actor: GaussianActor) -> PolicyOptimizer:
+def make_policy_optimizer(config: RunConfig, actor: GaussianActor) -> PolicyOptimizer:
     """The run's policy optimiser (``config.optimizer``), bound to ``actor``."""
     return OPTIMIZERS[config.optimizer].make(config, actor)
