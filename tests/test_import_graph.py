@@ -7,15 +7,17 @@ render`` -> ``mixgail.envs.render``; ``from mixgail.envs.render import caption_f
 
 * **import time**: the module-level imports, plus the implicit import of the parent packages
   of what they import (importing ``mixgail.data.rollout`` runs ``mixgail/data/__init__.py``
-  first).
-  Imports under ``if TYPE_CHECKING:`` never run and do not count. A cycle here means that some
-  module runs against a half-initialised other one, depending on which is imported first.
-* **design**: the same plus every import inside a function or method. A function-level import
-  that closes a cycle only hides a layering problem until the function runs (docs/DESIGN.md,
-  "Conventions"), so it counts as well. Not counted: the body of a module-level
-  ``__getattr__`` (PEP 562): a package facade's (``mixgail.MixGAIL``,
-  ``mixgail.data.to_transitions``), which serves those names on first access; the module
-  itself never uses what it imports there.
+  first). Imports under ``if TYPE_CHECKING:`` never run and do not count here. A cycle here
+  means that some module runs against a half-initialised other one, depending on which is
+  imported first.
+* **design**: every import, wherever it is: module level, inside a function or method, under
+  ``if TYPE_CHECKING:``, and in the body of a module-level ``__getattr__`` (PEP 562). Each of
+  those is a dependency of the module as written: a function-level import that closes a cycle
+  only hides a layering problem until the function runs, an annotation names a class the
+  module is written against, and a ``__getattr__`` serves what it imports as the module's own
+  names (docs/DESIGN.md, "Conventions"). A lower module never reaches up, by any of them. The
+  one ``__getattr__`` kind left is a package's facade (``mixgail.MixGAIL``,
+  ``mixgail.data.to_transitions``), and it counts like any other import.
 
 No module serves a name that moved away from it: every ``from mixgail.X import name`` in the
 package, the tests, the benchmarks and the README / docs code names the module that defines
@@ -70,7 +72,8 @@ def _imported_names(node: ast.Import | ast.ImportFrom, package: str) -> list[str
     return [module] + [f"{module}.{alias.name}" for alias in node.names]
 
 
-def _graph(with_function_imports: bool) -> Graph:
+def _graph(design: bool) -> Graph:
+    """The import-time graph, or (``design``) the design graph (module docstring)."""
     modules = _modules()
 
     def deepest(name: str) -> str | None:
@@ -85,12 +88,12 @@ def _graph(with_function_imports: bool) -> Graph:
 
         def visit(node: ast.AST, module_level: bool) -> None:
             for child in ast.iter_child_nodes(node):
-                if _is_type_checking(child):
+                if not design and _is_type_checking(child):
+                    else_branch = child.orelse  # type: ignore[attr-defined]
+                    visit(ast.Module(body=else_branch, type_ignores=[]), module_level)
                     continue
-                if module_level and isinstance(child, ast.FunctionDef) and child.name == "__getattr__":
-                    continue  # a package facade's PEP 562 hook (module docstring)
                 in_function = isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
-                if isinstance(child, (ast.Import, ast.ImportFrom)) and (module_level or with_function_imports):
+                if isinstance(child, (ast.Import, ast.ImportFrom)) and (module_level or design):
                     for imported in _imported_names(child, package):
                         target = deepest(imported) if imported.split(".")[0] == PACKAGE else None
                         if target is not None and target != name:
@@ -143,15 +146,20 @@ def _describe(graph: Graph, cycle: list[str]) -> str:
 def test_the_graph_sees_the_package() -> None:
     """The parser finds the modules and the edges that are known to exist (a broken walk would
     pass the cycle tests vacuously)."""
-    graph = _graph(with_function_imports=True)
+    graph = _graph(design=True)
     assert len(graph) > 50
     assert "mixgail.rewards.cor_exact" in graph["mixgail.rewards.cor_knn"]
     assert "mixgail.envs.scripted" in graph["mixgail.drive"]
     assert "mixgail.trainers.rl" in graph["mixgail.experiments.datasets"]  # inside a function
     assert graph["mixgail.drive"].get("mixgail.envs") == 0  # the parent package of envs.render
-    module_level = _graph(with_function_imports=False)
+    assert "mixgail.data.rollout" in graph["mixgail.evaluation"]  # under TYPE_CHECKING
+    assert "mixgail.trainers.methods" in graph["mixgail"]  # in the facade's __getattr__
+    assert "mixgail.data.demonstrations" in graph["mixgail.data"]  # likewise
+    module_level = _graph(design=False)
     assert "mixgail.rewards.cor_knn" in module_level["mixgail.rewards.constraint"]
     assert "mixgail.trainers.rl" not in module_level["mixgail.experiments.datasets"]
+    assert "mixgail.data.rollout" not in module_level["mixgail.evaluation"]
+    assert "mixgail.trainers.methods" not in module_level["mixgail"]
 
 
 def test_find_cycle_reports_a_cycle() -> None:
@@ -161,15 +169,27 @@ def test_find_cycle_reports_a_cycle() -> None:
 
 
 def test_module_level_imports_are_acyclic() -> None:
-    graph = _graph(with_function_imports=False)
+    graph = _graph(design=False)
     cycle = _find_cycle(graph)
     assert cycle is None, _describe(graph, cycle)
 
 
-def test_imports_are_acyclic_counting_function_level_ones() -> None:
-    graph = _graph(with_function_imports=True)
+def test_imports_are_acyclic_counting_every_import() -> None:
+    graph = _graph(design=True)
     cycle = _find_cycle(graph)
     assert cycle is None, _describe(graph, cycle)
+
+
+def test_only_package_facades_have_a_module_getattr() -> None:
+    """A module-level ``__getattr__`` outside a package ``__init__`` could only serve names
+    from elsewhere under the module's own path: a shim (module docstring)."""
+    hooks = [
+        name for name, (path, is_package) in _modules().items()
+        if not is_package and any(
+            isinstance(node, ast.FunctionDef) and node.name == "__getattr__" for node in ast.parse(path.read_text()).body
+        )
+    ]
+    assert not hooks, f"module __getattr__ outside a package facade: {hooks}"
 
 
 REMOVED = [

@@ -15,26 +15,24 @@ _register_envs()
 
 
 def __getattr__(name: str):
-    # torch and numba take seconds to import; everything that needs them comes on first use,
-    # so that `import mixgail` (and the CLI's --help) stays light.
-    lazy = {
-        "ConstraintReward": "mixgail.rewards.constraint",
-        "constraint_reward": "mixgail.rewards.constraint",
-        "MixGAIL": "mixgail.trainers.methods",
-        "GAIL": "mixgail.trainers.methods",
-        "GradientMixGAIL": "mixgail.trainers.methods",
-        "AdversarialConfig": "mixgail.trainers.config",
-        "load_demonstrations": "mixgail.data.demonstrations",
-        "Policy": "mixgail.nets.policy",
-        "CheckpointCallback": "mixgail.callbacks",
-        "EvalCallback": "mixgail.callbacks",
-        "StopTrainingOnScore": "mixgail.callbacks",
-    }
-    if name in lazy:
-        import importlib
-
-        return getattr(importlib.import_module(lazy[name]), name)
-    raise AttributeError(f"module 'mixgail' has no attribute {name!r}")
+    # The package's facade (the names the README uses). torch and numba take seconds to import;
+    # everything that needs them comes on first use, so that `import mixgail` (and the CLI's
+    # --help) stays light. Plain import statements: tests/test_import_graph.py counts them.
+    if name in ("ConstraintReward", "constraint_reward"):
+        from mixgail.rewards import constraint as home
+    elif name in ("MixGAIL", "GAIL", "GradientMixGAIL"):
+        from mixgail.trainers import methods as home
+    elif name == "AdversarialConfig":
+        from mixgail.trainers import config as home
+    elif name == "load_demonstrations":
+        from mixgail.data import demonstrations as home
+    elif name == "Policy":
+        from mixgail.nets import policy as home
+    elif name in ("CheckpointCallback", "EvalCallback", "StopTrainingOnScore"):
+        from mixgail import callbacks as home
+    else:
+        raise AttributeError(f"module 'mixgail' has no attribute {name!r}")
+    return getattr(home, name)
 
 
 def __dir__() -> list[str]:

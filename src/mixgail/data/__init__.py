@@ -4,7 +4,8 @@ from __future__ import annotations
 
 
 def __getattr__(name: str):
-    # Lazy, so that importing one submodule does not pull in the others.
+    # The package's facade (docs/datasets.md): lazy, so that importing one submodule does not
+    # pull in the others.
     if name in ("to_transitions", "load_demonstrations", "save_demonstrations"):
         from mixgail.data import demonstrations
 

@@ -6,6 +6,9 @@ CartPole's, whose autoreset mode is next-step) is wrapped in :class:`gymnasium.v
 *same-step* autoreset, the convention the rollout relies on (docs/DESIGN.md): when sub-env i
 ends at step t, ``obs[i]`` is already the first observation of the next episode and
 ``info["final_obs"][i]`` holds the last one.
+
+The built-in envs are registered before anything here runs: importing this module first ran
+``mixgail/__init__.py``, which registers them.
 """
 
 from __future__ import annotations
@@ -34,8 +37,6 @@ ACCEPTED_ENVS = (
 
 def mixgail_env_ids() -> list[str]:
     """The registered built-in env ids (``mixgail/RCCar-v0``, ...)."""
-    import mixgail  # noqa: F401  (registers the envs)
-
     return sorted(k for k in gym.registry if k.startswith(f"{MIXGAIL_NAMESPACE}/"))
 
 
@@ -45,8 +46,6 @@ def resolve_env_id(env_id: str) -> str:
     Raises:
         MixgailError: the id is not registered (the message lists the mixgail envs).
     """
-    import mixgail  # noqa: F401  (registers the envs)
-
     if env_id in gym.registry:
         return env_id
     namespaced = f"{MIXGAIL_NAMESPACE}/{env_id}"
