@@ -7,12 +7,13 @@ reads (the runs in the folder, or runs another folder stores and this one refers
 was committed; ``mixgail.experiments.report.write_report`` then rewrites each copied folder, and its
 ``table.md``, ``table.csv`` and ``report.json`` must equal the committed files byte for byte.
 
-The figures are byte-identical too when they are drawn by the matplotlib that drew the committed
-ones (checked on the project's machine: every committed ``curves.png`` and ``profile.png``
-comes out identical, run after run). PNG bytes carry matplotlib's version in their metadata
-and its rasteriser's output, and pyproject.toml does not pin matplotlib, so the figure test
-compares figure bytes only under the version the committed PNG names, and under any other
-warns that it did not; the text files are compared everywhere. The whole module takes 21-33 s
+The figures are byte-identical too when they are drawn by the matplotlib and quantised by the
+Pillow that made the committed ones (checked on the project's machine: every committed
+``curves.png`` and ``profile.png`` comes out identical, run after run). PNG bytes depend on
+matplotlib's rasteriser and Pillow's palette quantisation (mixgail/experiments/plots.py), the
+PNG's ``Software`` chunk names both versions, and pyproject.toml pins neither, so the figure
+test compares figure bytes only under the versions the committed PNG names, and under any
+other warns that it did not; the text files are compared everywhere. The whole module takes 21-33 s
 of CPU (write_report over the 22 folders of today; 29-68 s wall at load average 3.4-6.5 on the
 project's 2-core machine), so it is not marked slow.
 """
@@ -70,12 +71,15 @@ def test_report_regenerates_byte_identical(folder: Path, copied: Path) -> None:
                                         f"docs/results/{folder}/{name}", "regenerated", lineterm="", n=1)
             pytest.fail(f"docs/results/{folder}/{name} differs from what `mixgail report` writes now:\n"
                         + "\n".join(list(diff)[:40]))
+    import PIL
+
     for name in FIGURES:
         committed = RESULTS / folder / name
         drawn_by = _drawn_by(committed)
-        if f"version{matplotlib.__version__}," not in drawn_by:
+        if f"version{matplotlib.__version__}," not in drawn_by or f"Pillow {PIL.__version__} " not in drawn_by:
             warnings.warn(f"docs/results/{folder}/{name} not compared: drawn by {drawn_by!r}, this is "
-                          f"matplotlib {matplotlib.__version__} (PNG bytes compare under the same version only)")
+                          f"matplotlib {matplotlib.__version__} with Pillow {PIL.__version__} (PNG bytes compare "
+                          "under the same versions only)")
             continue
         assert (copied / folder / name).read_bytes() == committed.read_bytes(), (
             f"docs/results/{folder}/{name} differs from the figure `mixgail report` draws now")

@@ -86,8 +86,26 @@ def _finish(fig, ax, title: str | None, path: str | os.PathLike) -> None:
     # a temp_sibling is created like any file and removed by the next run if a kill leaves it.
     tmp = temp_sibling(path)
     try:
-        fig.savefig(tmp, format="png")
+        _save_png(fig, tmp)
         os.replace(tmp, path)
     finally:
         plt.close(fig)
         tmp.unlink(missing_ok=True)
+
+
+def _save_png(fig, path: Path) -> None:
+    """``fig`` as a 256-colour palette PNG: a line plot on white needs no more, and the file is
+    about 0.4x matplotlib's RGBA one (docs/results stays within its size limit). No dithering,
+    so the quantisation is deterministic; the ``Software`` chunk names matplotlib's and Pillow's
+    versions, the two that decide the bytes (tests/experiments/test_published_reports.py)."""
+    import matplotlib
+    import PIL
+    from PIL import Image, PngImagePlugin
+
+    fig.savefig(path, format="png")  # then rewritten in place: ``path`` is the caller's temporary
+    with Image.open(path) as rgba:
+        palette = rgba.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/; "
+                              f"Pillow {PIL.__version__} (256-colour palette)")
+    palette.save(path, format="PNG", optimize=True, pnginfo=info)
