@@ -90,3 +90,17 @@ def test_a_rerun_skips_the_copy_as_a_finished_run(twinned) -> None:
         mp.undo()
     assert {r.status for r in results} == {"skipped"}
     assert (out / "gail-again" / "seed_0" / "progress.csv").stat().st_mtime_ns == before
+
+
+def test_a_published_twin_keeps_its_note_and_the_report_its_line(twinned, tmp_path) -> None:
+    from mixgail.experiments.publish import publish
+    from mixgail.experiments.report import write_report
+
+    out, _, _ = twinned
+    dest = tmp_path / "published"
+    publish(out, dest)
+    note = json.loads((dest / "runs" / "gail-again" / "seed_0" / TWIN_FILE).read_text())
+    assert note["run"] == "../../gail/seed_0" and note["label"] == "GAIL"
+    assert not (dest / "runs" / "gail" / "seed_0" / TWIN_FILE).exists()
+    write_report(dest)
+    assert "GAIL (again)'s runs are copies of GAIL's" in (dest / "table.md").read_text()

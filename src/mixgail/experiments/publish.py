@@ -14,6 +14,8 @@ layout of docs/results (docs/results/README.md):
   discriminator's accuracy on policy samples, the policy's entropy, the evaluation episodes'
   distance driven and share off the track) are rounded to :data:`SIGNIFICANT_DIGITS`
   significant digits. Every other column is left out.
+- ``<folder>/runs/<method>/seed_<k>/twin_of.json``: kept where the run is a twin, a copy of
+  another column's identical run (mixgail/experiments/twins.py), pointing at that run.
 - ``<folder>/runs/<method>/seed_<k>/reused.json`` in place of those two files where the run is
   the same as one published in another folder (equal config.json and equal published
   progress.csv, so the same evaluation rows): ``{"from": "<that run, relative to this
@@ -55,6 +57,7 @@ from pathlib import Path
 from mixgail.checkpoint import atomic_write_bytes, atomic_write_text
 from mixgail.errors import MixgailError
 from mixgail.experiments.report import REUSED_RUN, is_experiment_dir, run_files
+from mixgail.experiments.twins import TWIN_FILE
 
 REPORT_COLUMNS = ("env_steps", "scaled_performance", "eval/progress_mean")
 """progress.csv columns the report reads (mixgail/experiments/report.py, ``read_run``): kept
@@ -146,6 +149,9 @@ class _Run:
     config: bytes
     progress: str
     """The published (slim) progress.csv."""
+    twin: dict | None = None
+    """The run's ``twin_of.json`` (a copy of another column's run, mixgail/experiments/twins.py),
+    its ``run`` made relative to the published twin; None: the run was trained itself."""
 
     @property
     def key(self) -> tuple[str, str]:
@@ -192,7 +198,18 @@ def _read_run(run_dir: Path, dest: Path) -> _Run:
         raise MixgailError(f"{files}: no progress.csv; nothing written") from None
     except (UnicodeDecodeError, MixgailError) as exc:
         raise MixgailError(f"{files / 'progress.csv'}: {exc}; nothing written") from None
-    return _Run(files, dest, config, progress)
+    twin = None
+    if (files / TWIN_FILE).is_file():
+        try:
+            twin = json.loads((files / TWIN_FILE).read_text())
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise MixgailError(f"{files / TWIN_FILE}: not valid JSON ({exc}); nothing written") from None
+        if not isinstance(twin, dict):
+            raise MixgailError(f"{files / TWIN_FILE}: not a twin note (a JSON object); nothing written")
+        # The run it copies sits beside it in the same experiment (<method>/seed_<k>).
+        twin["run"] = (Path("..") / ".." / Path(str(twin.get("run", ""))).parent.name
+                       / Path(str(twin.get("run", ""))).name).as_posix()
+    return _Run(files, dest, config, progress, twin)
 
 
 def compress_hdf5(source: Path, target: Path) -> None:
@@ -311,6 +328,8 @@ def _write_tree(root: Path, runs: list[_Run], copies: dict[Path, Path],
         if original is run:
             atomic_write_bytes(out / "config.json", run.config)
             atomic_write_text(out / "progress.csv", run.progress)
+            if run.twin is not None:
+                atomic_write_text(out / TWIN_FILE, json.dumps(run.twin, indent=2) + "\n")
         else:
             rel = Path(os.path.relpath(original.dest, run.dest)).as_posix()
             atomic_write_text(out / REUSED_RUN, json.dumps({"from": rel, "why": REUSED_WHY}, indent=2) + "\n")
