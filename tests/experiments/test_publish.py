@@ -295,3 +295,39 @@ def test_committed_results_stay_light() -> None:
         stored[key] = progress.parent
     for ref in RESULTS.rglob(REUSED_RUN):
         read_run(ref.parent)  # every reference leads to a run
+
+
+def test_published_sources_remake_the_same_datasets(tmp_path, monkeypatch) -> None:
+    """--sources publishes the negatives' checkpoint, the records and the datasets' SHA-256; a
+    new experiment directory given the published stage.json and data/ remakes every dataset
+    from them (no PPO run trained again) and finds the same bytes."""
+    import json
+    import shutil
+
+    from mixgail.experiments import presets
+    from mixgail.experiments.presets import make_preset
+    from mixgail.experiments.runner import run_experiment
+    from mixgail.experiments.stage import Draw
+
+    env = "mixgail/RCCar-v0"
+    monkeypatch.setitem(presets.NEGATIVE_TRAIN_STEPS, env, 2048)
+    tiny = {"num_envs": 4, "rollout_steps": 32, "eval_every": 128, "eval_episodes": 2, "critic_epochs": 1}
+    preset = make_preset("matrix", env, steps=256, pairs=64)
+    quiet = {"workers": 1, "show_progress": False}
+    run_experiment(preset, 1, tmp_path / "exp", overrides=tiny, draw=Draw("dev", 1), log=lambda line: None, **quiet)
+    publish(tmp_path / "exp", tmp_path / "pub", sources=True)
+    data = tmp_path / "pub" / "data"
+    manifest = json.loads((data / "datasets.sha256.json").read_text())
+    assert sorted(manifest) == sorted(p.name for p in (tmp_path / "exp" / "data").glob("*_*") if p.is_dir()
+                                      and (p / "main_data.hdf5").exists())
+    assert not list(data.rglob("main_data.hdf5"))  # the arrays themselves are not published
+    assert list((data / "undertrained_ppo" / "checkpoints").glob("policy_*.pt"))
+    shutil.rmtree(tmp_path / "exp")  # nothing may come from the original directory
+    again = tmp_path / "again"
+    again.mkdir()
+    shutil.copy(tmp_path / "pub" / "stage.json", again / "stage.json")
+    shutil.copytree(data, again / "data")
+    lines: list[str] = []
+    run_experiment(preset, 1, again, overrides=tiny, draw=Draw("dev", 1), log=lines.append, **quiet)
+    assert not any("training an under-trained PPO" in line for line in lines), lines
+    assert sum("the same bytes as the published dataset" in line for line in lines) == len(manifest), lines

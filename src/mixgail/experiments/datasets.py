@@ -44,18 +44,51 @@ def dataset_path(data_dir: Path, label: str, pairs: int) -> Path:
     return data_dir / f"{label}_{pairs}"
 
 
+def _missing(path: Path) -> bool:
+    """Whether the dataset at ``path`` is still to be made: absent, or a published one's metadata
+    without its arrays (``mixgail publish --sources``), which is removed so it can be made again."""
+    from mixgail.experiments.publish import DATASET_ARRAYS
+
+    if path.is_dir() and (path / "metadata.json").is_file() and not (path / DATASET_ARRAYS).exists():
+        if all(p.name == "metadata.json" for p in path.iterdir()):
+            (path / "metadata.json").unlink()
+            path.rmdir()
+    return not path.exists()
+
+
+def _check_published(path: Path, log: Log) -> None:
+    """Say whether a dataset just made equals the published one that the data directory's
+    ``datasets.sha256.json`` names (the same sources and seeds on another machine may not give
+    the same floats; docs/results/README.md)."""
+    from mixgail.experiments.publish import DATASET_ARRAYS, SHA256_MANIFEST, sha256_file
+
+    manifest = path.parent / SHA256_MANIFEST
+    if not manifest.is_file():
+        return
+    try:
+        expected = json.loads(manifest.read_text()).get(path.name)
+    except (ValueError, AttributeError):
+        raise MixgailError(f"{manifest} is not a manifest of datasets; restore it or remove it") from None
+    if expected is None:
+        return
+    same = sha256_file(path / DATASET_ARRAYS) == expected
+    log(f"  {path.name}: {'the same bytes as' if same else 'NOT the same bytes as'} the published dataset "
+        f"({manifest.name})")
+
+
 def expert_dataset(env: str, pairs: int, data_dir: Path, seed: int = 1000, policy: str = "scripted",
                    log: Log = print, env_kwargs: dict | None = None, progress: bool = False,
                    eval_seed: int | None = None) -> Path:
     """``data_dir/expert_<pairs>``: exactly ``pairs`` expert pairs (made if missing), with its score
     reference measured on the evaluation episodes from ``eval_seed`` (None: the env's protocol)."""
     path = dataset_path(data_dir, "expert", pairs)
-    if not path.exists():
+    if _missing(path):
         log(f"collecting {pairs:,} expert pairs on {env} ({policy})")
         with console_progress(pairs, "expert pairs", not progress, key="pairs", unit="pairs") as bar:
             demos = collect(env, policy, pairs, "expert", seed=seed, num_envs=8, deterministic=policy != "scripted",
                             env_kwargs=env_kwargs, progress=pairs_sink(bar), eval_seed=eval_seed)
         save_demonstrations(demos, path)
+        _check_published(path, log)
     return path
 
 
@@ -200,6 +233,10 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
     record = data_dir / "negative_source.json"
     if record.exists():
         chosen = Path(json.loads(record.read_text())["checkpoint"])
+        if not chosen.exists() and "undertrained_ppo" in chosen.parts:
+            # A data directory moved or copied (a published one, mixgail publish --sources): the
+            # checkpoint is at the same place under it.
+            chosen = data_dir.joinpath(*chosen.parts[chosen.parts.index("undertrained_ppo"):])
         if chosen.exists():
             return chosen
     run = data_dir / "undertrained_ppo"
@@ -264,7 +301,7 @@ def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, see
     ``seed`` from the under-trained PPO run trained with ``source_seed``; ``reference``: the
     expert's score reference (what a failure is where the env does not say, mixgail/data/failure.py)."""
     path = dataset_path(data_dir, "negative", pairs)
-    if not path.exists():
+    if _missing(path):
         source = negative_source(env, data_dir, train_steps, seed=source_seed, log=log, env_kwargs=env_kwargs,
                                  progress=progress, reference=reference)
         criterion = env_profile(env).negative_criterion
@@ -276,6 +313,7 @@ def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, see
             demos = collect(env, str(source), pairs, "negative", seed=seed, num_envs=8, env_kwargs=env_kwargs,
                             progress=pairs_sink(bar), reference=reference, **criterion)
         save_demonstrations(demos, path)
+        _check_published(path, log)
     return path
 
 

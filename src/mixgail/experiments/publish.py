@@ -74,6 +74,8 @@ PUBLISHED = "published.json"
 """The marker at the top of a published tree."""
 PUBLISHED_FORMAT = "mixgail-published-results"
 DATASET_ARRAYS = "main_data.hdf5"
+SHA256_MANIFEST = "datasets.sha256.json"
+"""In a published ``data/`` folder (``--sources``): {dataset: SHA-256 of its arrays as made}."""
 """A dataset directory's arrays (mixgail/data/demonstrations.py writes them as Minari does)."""
 NOTE_SUFFIXES = (".md", ".json", ".csv", ".png")
 """Files of a report folder that are published (the report, its plots, its notes)."""
@@ -234,11 +236,12 @@ def compress_hdf5(source: Path, target: Path) -> None:
         copy(src_file, dest_file)
 
 
-def _plan(src: Path, datasets: bool = False) -> tuple[list[_Run], dict[Path, Path], dict[Path, Path]]:
+def _plan(src: Path, datasets: bool = False,
+          sources: bool = False) -> tuple[list[_Run], dict[Path, Path | bytes], dict[Path, Path]]:
     """The runs to publish, the other files to copy and the datasets' arrays to compress
     (both {path under DEST: source file})."""
     runs: list[_Run] = []
-    copies: dict[Path, Path] = {}
+    copies: dict[Path, Path | bytes] = {}
     arrays: dict[Path, Path] = {}
     for folder, subdirs, files in os.walk(src):
         here = Path(folder)
@@ -255,6 +258,8 @@ def _plan(src: Path, datasets: bool = False) -> tuple[list[_Run], dict[Path, Pat
                     copies[(here / name / "metadata.json").relative_to(src)] = here / name / "metadata.json"
                     if datasets and (here / name / DATASET_ARRAYS).is_file():
                         arrays[(here / name / DATASET_ARRAYS).relative_to(src)] = here / name / DATASET_ARRAYS
+            if sources:
+                copies.update(_data_sources(here, src))
             lifted = here.parent / "negative_source.json"
             if "negative_source.json" in files and not lifted.is_file():
                 copies[lifted.relative_to(src)] = here / "negative_source.json"
@@ -272,6 +277,49 @@ def _plan(src: Path, datasets: bool = False) -> tuple[list[_Run], dict[Path, Pat
                                "nothing written")
         seen[run.dest] = run.source
     return runs, copies, arrays
+
+
+def _data_sources(data: Path, src: Path) -> dict[Path, Path | bytes]:
+    """What remakes ``data``'s datasets on another machine: its records (``draw.json``,
+    ``expert_source.json``, ``negative_source.json``), the PPO expert's policies where it trained
+    one, the under-trained checkpoint that made the negatives (each at its path under ``data``,
+    where the data phase looks for it) and ``datasets.sha256.json``, the SHA-256 of every
+    dataset's arrays as the data phase wrote them ({path under DEST: source file, or the
+    manifest's bytes})."""
+    out: dict[Path, Path | bytes] = {}
+    for name in ("draw.json", "expert_source.json", "negative_source.json"):
+        if (data / name).is_file():
+            out[(data / name).relative_to(src)] = data / name
+    for name in ("policy.pt", "policy_best.pt"):
+        if (data / "expert_ppo" / name).is_file():
+            out[(data / "expert_ppo" / name).relative_to(src)] = data / "expert_ppo" / name
+    record = data / "negative_source.json"
+    if record.is_file():
+        try:
+            checkpoint = Path(json.loads(record.read_text())["checkpoint"])
+        except (UnicodeDecodeError, ValueError, KeyError, TypeError):
+            raise MixgailError(f"{record}: not a negative-source record; nothing written") from None
+        inside = checkpoint.parts[checkpoint.parts.index("undertrained_ppo"):] if "undertrained_ppo" in checkpoint.parts else ()
+        if not inside or not (data.joinpath(*inside)).is_file():
+            raise MixgailError(f"{record}: its checkpoint {checkpoint} is not under {data / 'undertrained_ppo'}; "
+                               "nothing written")
+        out[data.joinpath(*inside).relative_to(src)] = data.joinpath(*inside)
+    hashes = {name.name: sha256_file(name / DATASET_ARRAYS) for name in sorted(data.iterdir())
+              if (name / "metadata.json").is_file() and (name / DATASET_ARRAYS).is_file()}
+    if hashes:
+        out[(data / SHA256_MANIFEST).relative_to(src)] = (json.dumps(hashes, indent=2) + "\n").encode()
+    return out
+
+
+def sha256_file(path: Path) -> str:
+    """The SHA-256 of a file's bytes, hex."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _check_paths(src: Path, dest: Path, force: bool) -> None:
@@ -315,7 +363,7 @@ def _marker() -> str:
     }, indent=2) + "\n"
 
 
-def _write_tree(root: Path, runs: list[_Run], copies: dict[Path, Path],
+def _write_tree(root: Path, runs: list[_Run], copies: dict[Path, Path | bytes],
                 arrays: dict[Path, Path]) -> list[tuple[Path, Path]]:
     """Write the published tree under ``root`` (a fresh folder); returns the reuses."""
     originals: dict[tuple[str, str], _Run] = {}
@@ -335,7 +383,7 @@ def _write_tree(root: Path, runs: list[_Run], copies: dict[Path, Path],
             atomic_write_text(out / REUSED_RUN, json.dumps({"from": rel, "why": REUSED_WHY}, indent=2) + "\n")
             reused.append((run.dest, original.dest))
     for rel, source in copies.items():
-        atomic_write_bytes(root / rel, source.read_bytes())
+        atomic_write_bytes(root / rel, source if isinstance(source, bytes) else source.read_bytes())
     for rel, source in arrays.items():
         try:
             compress_hdf5(source, root / rel)
@@ -350,7 +398,8 @@ def _size(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
-def publish(src: str | os.PathLike, dest: str | os.PathLike, force: bool = False, datasets: bool = False) -> Published:
+def publish(src: str | os.PathLike, dest: str | os.PathLike, force: bool = False, datasets: bool = False,
+            sources: bool = False) -> Published:
     """Publish the results tree ``src`` as ``dest`` (the format: this module's docstring).
 
     Everything is read and checked first, then written into a temporary folder next to
@@ -362,6 +411,9 @@ def publish(src: str | os.PathLike, dest: str | os.PathLike, force: bool = False
         dest: a new or empty folder, or (``force``) a tree an earlier ``publish`` made.
         force: replace ``dest`` when ``publish`` made it.
         datasets: also publish the datasets' arrays (gzip-compressed HDF5), where ``src`` has them.
+        sources: also publish what remakes the datasets (:func:`_data_sources`): small where
+            the arrays are not (mixgail/experiments/datasets.py remakes them from a published
+            ``data/`` folder and checks them against ``datasets.sha256.json``).
 
     Raises:
         MixgailError: ``src`` is no directory or holds no run, ``src`` and ``dest`` overlap,
@@ -373,7 +425,7 @@ def publish(src: str | os.PathLike, dest: str | os.PathLike, force: bool = False
 
     src, dest = Path(src), Path(dest)
     _check_paths(src, dest, force)
-    runs, copies, arrays = _plan(src, datasets)
+    runs, copies, arrays = _plan(src, datasets, sources)
     if not runs:
         raise MixgailError(f"no run directories (config.json and progress.csv) under {src}; nothing written")
     dest.absolute().parent.mkdir(parents=True, exist_ok=True)

@@ -64,7 +64,7 @@ def prepare_data(
             key = ("negative", method.negative_pairs)
             if key not in paths:
                 steps = env_profile(preset.env).negative_train_steps or GENERIC_NEGATIVE_TRAIN_STEPS
-                made = dataset_path(data_dir, "negative", method.negative_pairs).exists()
+                made = (dataset_path(data_dir, "negative", method.negative_pairs) / "main_data.hdf5").exists()
                 expert = None if made else load_demonstrations(paths[("expert", method.expert_pairs)])
                 paths[key] = negative_dataset(
                     preset.env, method.negative_pairs, data_dir, steps, seed=draw.negative_seed, log=log,
