@@ -100,3 +100,61 @@ def test_the_cli_refuses_an_unknown_expert_source(tmp_path, capsys) -> None:
     assert code != 0
     assert "unknown --expert-source 'bob'" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_the_negatives_checkpoint_is_chosen_by_how_far_it_gets() -> None:
+    from mixgail.experiments.datasets import choose_negative
+
+    candidates = [{"checkpoint": f"c{i}", "return_mean": r, "crash_rate": c}
+                  for i, (r, c) in enumerate([(1.0, 1.0), (5.0, 0.75), (3.0, 1.0), (9.0, 0.25), (5.0, 0.5)])]
+    assert choose_negative(candidates, "late")[0]["checkpoint"] == "c1"  # the furthest that fails; first of a tie
+    assert choose_negative(candidates, "early")[0]["checkpoint"] == "c0"
+    assert choose_negative(candidates, "middle")[0]["checkpoint"] == "c2"  # returns 1, 3, 5, 5: the lower median
+    late_reason = choose_negative(candidates, "late")[1]
+    assert late_reason.startswith("the furthest-driving checkpoint that still fails")
+    none_fail = [dict(c, crash_rate=0.0) for c in candidates]
+    assert choose_negative(none_fail, "early")[0]["checkpoint"] == "c0"
+
+
+def test_bad_negative_sources_and_another_choice_in_the_directory(tmp_path) -> None:
+    from mixgail.experiments.datasets import check_negative_source, resolve_negative_source
+
+    with pytest.raises(MixgailError, match="unknown --negative-source 'soon'; choose late, middle, early"):
+        resolve_negative_source("Pendulum-v1", "soon")
+    with pytest.raises(MixgailError, match="no such file"):
+        resolve_negative_source("Pendulum-v1", str(tmp_path / "x.pt"))
+    with pytest.raises(MixgailError, match="is a policy for mixgail/RCCar-v0, not for Pendulum-v1"):
+        resolve_negative_source("Pendulum-v1", str(_policy_file(tmp_path, "mixgail/RCCar-v0")))
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "negative_source.json").write_text(json.dumps({"checkpoint": "a.pt", "reason": "r"}))  # before choices
+    check_negative_source(data, "late")
+    with pytest.raises(MixgailError, match="holds negatives from the late failing checkpoint, not from the early one"):
+        check_negative_source(data, "early")
+    (data / "negative_source.json").write_text(json.dumps({"checkpoint": "a.pt", "choice": "early"}))
+    with pytest.raises(MixgailError, match="not from the late one"):
+        check_negative_source(data, "late")
+
+
+def test_a_given_negative_source_trains_no_ppo_run(tmp_path) -> None:
+    from mixgail.experiments.datasets import negative_dataset
+
+    policy = _policy_file(tmp_path, "Pendulum-v1")  # untrained: swings nowhere, returns far below -700
+    data = tmp_path / "data"
+    data.mkdir()
+    path = negative_dataset("Pendulum-v1", 300, data, 2048, log=lambda line: None, choice=str(policy))
+    assert not (data / "undertrained_ppo").exists()
+    assert json.loads((data / "negative_source.json").read_text())["choice"] == "checkpoint"
+    demos = load_demonstrations(path)
+    assert demos.num_pairs == 300 and str(policy) in demos.sources[0]
+
+
+def test_the_early_choice_is_recorded(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(presets.NEGATIVE_TRAIN_STEPS, "Pendulum-v1", 2048)
+    monkeypatch.setitem(presets.EXPERT_TRAIN_STEPS, "Pendulum-v1", 2048)
+    preset = dataclasses.replace(make_preset("table1", "Pendulum-v1", steps=4096, pairs=400), negative_source="early")
+    prepare_data(preset, tmp_path / "exp", log=lambda line: None)
+    record = json.loads((tmp_path / "exp" / "data" / "negative_source.json").read_text())
+    assert record["choice"] == "early" and "shortest-driving" in record["reason"]
+    failing = [c for c in record["candidates"] if c["crash_rate"] >= 0.5]
+    assert record["return_mean"] == min(c["return_mean"] for c in failing)

@@ -137,6 +137,7 @@ def test_the_protocol_plans_the_test_runs_and_must_be_committed(tmp_path) -> Non
         ((make_preset("matrix", "mixgail/Racing-v0", steps=256), Draw("test", 0), 1), "a dev env of the protocol"),
         ((make_preset("matrix", "Pendulum-v1", steps=256), Draw("test", 0), 1), "not one of its test envs"),
         ((dataclasses.replace(preset, expert_source="ppo"), Draw("test", 0), 1), "not 'ppo'"),
+        ((dataclasses.replace(preset, negative_source="early"), Draw("test", 0), 1), "not 'early'"),
     ]:
         with pytest.raises(MixgailError, match=message):
             plan.check_run(*args)

@@ -86,6 +86,7 @@ def experiment(
     draw: int = typer.Option(0, "--draw", help="The data draw (0-4) of the stage: other seeds for the expert, the negatives' PPO run and their collection."),
     protocol: Path = typer.Option(None, "--protocol", help="--stage test: the committed protocol file (docs/results/protocol.json) that plans this run."),
     expert_source: str = typer.Option("auto", "--expert-source", help="What makes the expert data: auto (the env's default: the scripted driver on RCCar-v0 and Racing-v0, a PPO expert trained on the true reward on Torcs-v0 and every other env) | scripted | ppo | PATH (a policy checkpoint of this env)."),
+    negative_source: str = typer.Option("late", "--negative-source", help="Which failing checkpoint of the under-trained PPO run makes the negatives: late (the furthest-driving one that still fails in half its episodes) | middle | early (the one that fails soonest) | PATH (a policy checkpoint of this env)."),
     quiet: bool = quiet_option(),
 ) -> None:
     """Run one of the paper's tables (or the evidence matrix) as a sweep and write its report."""
@@ -107,7 +108,7 @@ def experiment(
         raise MixgailError("--protocol applies to --stage test only")
     from dataclasses import replace
 
-    from mixgail.experiments.datasets import resolve_expert_source
+    from mixgail.experiments.datasets import resolve_expert_source, resolve_negative_source
 
     plan = None
     if protocol is not None:
@@ -119,7 +120,8 @@ def experiment(
             steps = planned_env.steps  # the protocol's budget, whatever the env's default becomes
     chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
     resolve_expert_source(chosen.env, expert_source)  # an unknown value or another env's policy: refused now
-    chosen = replace(chosen, expert_source=expert_source)
+    resolve_negative_source(chosen.env, negative_source)
+    chosen = replace(chosen, expert_source=expert_source, negative_source=negative_source)
     if paper and preset in ("matrix", "verdict"):
         raise MixgailError(f"--paper does not apply to the {preset}: it already has a column with the paper's settings")
     if tuned is not None:

@@ -10,7 +10,9 @@
   gets furthest while still failing in most episodes is kept (it fails where the task is
   hard, e.g. in corners, which is what CoR should learn to avoid). Only its failing episodes
   are kept: crashes (``crashed_only``) or, per the profile's ``negative_criterion``, a low
-  return.
+  return. ``--negative-source middle | early`` takes the median- or the shortest-driving failing
+  checkpoint instead (negatives that crash later or sooner: what MixGAIL needs from its
+  negatives), ``--negative-source PATH`` a given policy.
 
 Everything lands in ``DIR/data``; files that exist are reused, so sweeps and reruns share
 them. ``DIR/data/negative_source.json`` records which checkpoint made the negatives and why.
@@ -121,15 +123,20 @@ def resolve_expert_source(env: str, choice: str = "auto") -> str:
         return choice
     if choice == "ppo":
         return choice
+    return _policy_choice(env, choice, "--expert-source", EXPERT_SOURCES)
+
+
+def _policy_choice(env: str, choice: str, option: str, named: tuple[str, ...]) -> str:
+    """``choice`` as the path of a policy checkpoint of ``env``, checked: a one-line error for
+    a name that is none of ``named``, a missing file, another env's policy or another kind of file."""
     path = Path(choice)
     if path.suffix != ".pt" and not path.exists():
-        raise MixgailError(f"unknown --expert-source {choice!r}; choose {', '.join(EXPERT_SOURCES)} or a policy "
-                           "checkpoint (.pt)")
+        raise MixgailError(f"unknown {option} {choice!r}; choose {', '.join(named)} or a policy checkpoint (.pt)")
     if not path.is_file():
-        raise MixgailError(f"--expert-source {choice}: no such file")
+        raise MixgailError(f"{option} {choice}: no such file")
     from mixgail.nets.policy import Policy
 
-    Policy.load(path, env_id=env)  # a one-line error for another env's policy or another kind of file
+    Policy.load(path, env_id=env)
     return str(path)
 
 
@@ -220,17 +227,78 @@ def expert_source(env: str, data_dir: Path, log: Log = print, env_kwargs: dict |
     return str(best)
 
 
+NEGATIVE_CHOICES = ("late", "middle", "early")
+"""``--negative-source``'s named values: which of the under-trained run's failing checkpoints
+makes the negatives, by how far it gets before it fails (late: the furthest, the default);
+a policy checkpoint's path is the fourth kind."""
+
+
+def resolve_negative_source(env: str, choice: str = "late") -> str:
+    """``choice`` checked: a :data:`NEGATIVE_CHOICES` value, or the path of a policy
+    checkpoint of ``env`` (it loads with weights only and was trained on ``env``)."""
+    choice = str(choice or "late")
+    if choice in NEGATIVE_CHOICES:
+        return choice
+    return _policy_choice(env, choice, "--negative-source", NEGATIVE_CHOICES)
+
+
+def check_negative_source(data_dir: Path, choice: str) -> None:
+    """Refuse a data directory whose negatives another choice made (before anything is written);
+    a record from before choices existed holds the late one."""
+    record = data_dir / "negative_source.json"
+    if not record.exists():
+        return
+    try:
+        held = json.loads(record.read_text())
+    except ValueError as exc:
+        raise MixgailError(f"{record} is not valid JSON ({exc}); restore it or use another --out") from None
+    recorded = held.get("choice", "late") if isinstance(held, dict) else None
+    wanted = choice if choice in NEGATIVE_CHOICES else "checkpoint"
+    if recorded != wanted or (wanted == "checkpoint" and held.get("checkpoint") != choice):
+        what = held.get("checkpoint") if recorded == "checkpoint" else f"the {recorded} failing checkpoint"
+        raise MixgailError(f"{data_dir} holds negatives from {what}, not from "
+                           f"{choice if wanted == 'checkpoint' else 'the ' + choice + ' one'}; use another --out")
+
+
+def choose_negative(candidates: list[dict], choice: str) -> tuple[dict, str]:
+    """The candidate that makes the negatives and why: among the checkpoints that fail in at
+    least half their episodes, ordered by mean return (how far they get), the last (``late``),
+    the median (``middle``) or the first (``early``); the earliest checkpoint when none fails."""
+    crashing = [c for c in candidates if c["crash_rate"] >= 0.5]
+    if not crashing:
+        return candidates[0], "no checkpoint failed in >= 50% of episodes; the earliest one was taken"
+    if choice == "late":  # the rule (and the words) of every record before choices existed
+        return max(crashing, key=lambda c: c["return_mean"]), (
+            "the furthest-driving checkpoint that still fails (crash_rate: crashes or the env's negative criterion) "
+            "in >= 50% of its evaluation episodes")
+    if choice == "early":
+        chosen, which = min(crashing, key=lambda c: c["return_mean"]), "shortest-driving"
+    else:
+        chosen, which = sorted(crashing, key=lambda c: c["return_mean"])[(len(crashing) - 1) // 2], "median-driving"
+    return chosen, (f"the {which} checkpoint of those that still fail (crash_rate: crashes or the env's negative "
+                    f"criterion) in >= 50% of their evaluation episodes ({len(crashing)} of {len(candidates)})")
+
+
 def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000, log: Log = print,
-                    env_kwargs: dict | None = None, progress: bool = False, reference: object | None = None) -> Path:
+                    env_kwargs: dict | None = None, progress: bool = False, reference: object | None = None,
+                    choice: str = "late") -> Path:
     """An under-trained policy checkpoint that crashes (made once; see the module doc);
     ``reference``: the expert's score reference, for the failure rule of an env whose failure
-    mode is unknown (mixgail/data/failure.py)."""
+    mode is unknown (mixgail/data/failure.py); ``choice``: which failing checkpoint
+    (:func:`choose_negative`), or a given policy checkpoint's path (no PPO run then)."""
     from mixgail.evaluation import evaluate
     from mixgail.nets.policy import Policy
     from mixgail.trainers.rl import train_expert
     from mixgail.trainers.rl_config import ExpertConfig
 
+    choice = resolve_negative_source(env, choice)
+    check_negative_source(data_dir, choice)
     record = data_dir / "negative_source.json"
+    if not record.exists() and choice not in NEGATIVE_CHOICES:
+        atomic_write_text(record, json.dumps({"checkpoint": choice, "choice": "checkpoint",
+                                              "reason": "given (--negative-source)"}, indent=2) + "\n")
+        log(f"negative source: {choice} (given)")
+        return Path(choice)
     if record.exists():
         chosen = Path(json.loads(record.read_text())["checkpoint"])
         if not chosen.exists() and "undertrained_ppo" in chosen.parts:
@@ -259,14 +327,12 @@ def negative_source(env: str, data_dir: Path, train_steps: int, seed: int = 2000
         candidates.append({"checkpoint": str(ckpt), "return_mean": float(result["return_mean"]), "crash_rate": crash})
     if not candidates:
         raise MixgailError(f"{run}: the PPO run wrote no checkpoints")
-    crashing = [c for c in candidates if c["crash_rate"] >= 0.5]
-    chosen = max(crashing, key=lambda c: c["return_mean"]) if crashing else candidates[0]
-    reason = (
-        "the furthest-driving checkpoint that still fails (crash_rate: crashes or the env's negative criterion) "
-        "in >= 50% of its evaluation episodes"
-        if crashing else "no checkpoint failed in >= 50% of episodes; the earliest one was taken"
-    )
-    atomic_write_text(record, json.dumps({**chosen, "reason": reason, "candidates": candidates}, indent=2) + "\n")
+    chosen, reason = choose_negative(candidates, choice)
+    # "choice" is recorded only where it is not the default, so that a late choice's record
+    # stays the bytes it always was.
+    extra = {} if choice == "late" else {"choice": choice}
+    atomic_write_text(record, json.dumps({**chosen, **extra, "reason": reason, "candidates": candidates}, indent=2)
+                      + "\n")
     log(f"negative source: {Path(chosen['checkpoint']).name} (return {chosen['return_mean']:.3f}, "
         f"crash rate {chosen['crash_rate']:.2f})")
     return Path(chosen["checkpoint"])
@@ -296,14 +362,14 @@ def _failure_rate(env: str, result: dict, rule: FailureRule | None = None) -> fl
 
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,
                      log: Log = print, env_kwargs: dict | None = None, progress: bool = False,
-                     source_seed: int = 2000, reference: object | None = None) -> Path:
+                     source_seed: int = 2000, reference: object | None = None, choice: str = "late") -> Path:
     """``data_dir/negative_<pairs>``: exactly ``pairs`` pairs from failing drives, collected with
     ``seed`` from the under-trained PPO run trained with ``source_seed``; ``reference``: the
     expert's score reference (what a failure is where the env does not say, mixgail/data/failure.py)."""
     path = dataset_path(data_dir, "negative", pairs)
     if _missing(path):
         source = negative_source(env, data_dir, train_steps, seed=source_seed, log=log, env_kwargs=env_kwargs,
-                                 progress=progress, reference=reference)
+                                 progress=progress, reference=reference, choice=choice)
         criterion = env_profile(env).negative_criterion
         if criterion is None:
             criterion = {"crashed_only": True}

@@ -102,6 +102,10 @@ class Preset:
     expert_train_steps: int | None = None
     """The PPO expert's budget on an env without a scripted driver (None: the env profile's,
     ``EXPERT_TRAIN_STEPS``)."""
+    negative_source: str = "late"
+    """Which failing checkpoint of the under-trained PPO run makes the negatives: ``late`` (the
+    furthest-driving one), ``middle``, ``early`` or a policy checkpoint's path
+    (``--negative-source``, mixgail/experiments/datasets.py ``choose_negative``)."""
     expert_source: str = "auto"
     """What makes the expert data: ``auto`` (the env profile's), ``scripted``, ``ppo`` or a policy
     checkpoint's path (``--expert-source``, mixgail/experiments/datasets.py)."""

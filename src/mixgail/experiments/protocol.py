@@ -83,6 +83,9 @@ class Protocol:
         if preset.expert_source != "auto":  # the protocol's experts are the env profiles' (protocol.md)
             raise MixgailError(f"{where}: its experts are each env's default (--expert-source auto), "
                                f"not {preset.expert_source!r}")
+        if preset.negative_source != "late":
+            raise MixgailError(f"{where}: its negatives come from each draw's late failing checkpoint "
+                               f"(--negative-source late), not {preset.negative_source!r}")
         unplanned = [m.label for m in preset.methods if m.label not in self.methods]
         if unplanned:
             raise MixgailError(f"{where}: {', '.join(unplanned)} is not one of its methods ({', '.join(self.methods)})")

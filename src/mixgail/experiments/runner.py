@@ -20,12 +20,14 @@ from mixgail.envs.profiles import env_profile
 from mixgail.errors import MixgailError
 from mixgail.experiments.datasets import (
     check_expert_source,
+    check_negative_source,
     dataset_path,
     describe,
     expert_dataset,
     expert_source,
     negative_dataset,
     resolve_expert_source,
+    resolve_negative_source,
 )
 from mixgail.experiments.presets import Preset
 from mixgail.experiments.searches import SearchEntry, column_entries, merge_ledger
@@ -69,7 +71,7 @@ def prepare_data(
                 paths[key] = negative_dataset(
                     preset.env, method.negative_pairs, data_dir, steps, seed=draw.negative_seed, log=log,
                     env_kwargs=preset.env_kwargs, progress=progress, source_seed=draw.negative_ppo_seed,
-                    reference=None if expert is None else expert.score_reference,
+                    reference=None if expert is None else expert.score_reference, choice=preset.negative_source,
                 )
     for path in sorted(set(paths.values())):
         log("  " + describe(path))
@@ -209,6 +211,8 @@ def run_experiment(
     # Checked before anything is made: another stage's directory, another expert source, a changed preset.
     check_stage(out, draw, protocol)
     check_expert_source(out / "data", preset.env, resolve_expert_source(preset.env, preset.expert_source))
+    if any(m.negative_pairs for m in preset.methods):
+        check_negative_source(out / "data", resolve_negative_source(preset.env, preset.negative_source))
     check_existing_runs(make_specs(preset, seeds, out, planned_data(preset, out), overrides, draw),
                         force=force, log=log)
     out.mkdir(parents=True, exist_ok=True)
