@@ -47,6 +47,19 @@ def test_report_from_fabricated_runs(tmp_path: Path) -> None:
     assert (tmp_path / "table.md").read_text() == first
 
 
+def test_the_baseline_can_be_any_column_and_stays_chosen(tmp_path: Path, capsys) -> None:
+    _run(tmp_path, "GAIL", "gail", 0, [0.0, 0.5, 0.8, 0.9])
+    _run(tmp_path, "BC", "bc", 0, [0.0, 0.2, 0.3, 0.3])
+    _run(tmp_path, "MixGAIL", "mixgail", 0, [0.0, 0.9, 0.97, 1.0])
+    report = write_report(tmp_path, baseline="BC")
+    assert {(c["method"], c["baseline"]) for c in report.comparisons} == {("GAIL", "BC"), ("MixGAIL", "BC")}
+    assert "MixGAIL vs BC" in (tmp_path / "table.md").read_text()
+    again = write_report(tmp_path)  # a later report keeps the chosen baseline, as it keeps the title
+    assert {c["baseline"] for c in again.comparisons} == {"BC"}
+    assert main(["report", str(tmp_path), "--baseline", "PPO"]) == 1
+    assert "--baseline 'PPO' is not a column of" in capsys.readouterr().err
+
+
 def test_nested_experiments_stay_out_of_the_report(tmp_path: Path) -> None:
     # `mixgail demo` keeps --quick and other envs in sub-folders (with their own data/), and a
     # tuning grid point has its own report.json: same labels, other settings.

@@ -221,11 +221,12 @@ def tune(
 def report(
     directory: Path = typer.Argument(..., help="A results directory (run directories with config.json and progress.csv)."),
     title: str = typer.Option("", "--title", help="Heading of table.md and the plot."),
+    baseline: str = typer.Option("", "--baseline", help="The column every other is compared with (default: the one a previous report used, else the first GAIL column), e.g. 'GAIL (tuned)' or 'BC'."),
 ) -> None:
     """Write table.md, table.csv and curves.png for the runs under DIRECTORY (files only)."""
     from mixgail.experiments.report import render_markdown, write_report
 
-    result = write_report(directory, title=title or None)
+    result = write_report(directory, title=title or None, baseline=baseline or None)
     for warning in result.warnings:
         typer.echo(f"warning: left out {warning}", err=True)
     typer.echo(render_markdown(result))

@@ -349,8 +349,9 @@ class Report:
         return None if self.ledger is None else self.ledger.budget(label)
 
 
-def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
-    """Summaries of every method under ``root`` and the comparisons with the GAIL baseline."""
+def build_report(root: str | Path, threshold: float = THRESHOLD, baseline: str | None = None) -> Report:
+    """Summaries of every method under ``root`` and the comparisons with the baseline: the column
+    labelled ``baseline``, or (None) the first GAIL column."""
     root = Path(root)
     if not root.is_dir():
         raise MixgailError(f"{root} is not a directory")
@@ -386,7 +387,10 @@ def build_report(root: str | Path, threshold: float = THRESHOLD) -> Report:
         for lab in order
     }
     comparisons = []
-    baselines = [s for s in summaries if by_label[s.label][0].algo == "gail"]
+    if baseline is not None and baseline not in by_label:
+        raise MixgailError(f"--baseline {baseline!r} is not a column of {root}; its columns: {', '.join(order)}")
+    baselines = ([s for s in summaries if s.label == baseline] if baseline is not None
+                 else [s for s in summaries if by_label[s.label][0].algo == "gail"])
     if baselines:
         base = baselines[0]
         for s in summaries:
@@ -648,15 +652,19 @@ def render_csv(report: Report) -> str:
     return buf.getvalue()
 
 
-def write_report(root: str | Path, title: str | None = None, threshold: float = THRESHOLD) -> Report:
+def write_report(root: str | Path, title: str | None = None, threshold: float = THRESHOLD,
+                 baseline: str | None = None) -> Report:
     """Build the report for ``root`` and write table.md, table.csv, curves.png and profile.png
-    into it. Without ``title``, the one a previous report of ``root`` was given is kept."""
+    into it. Without ``title`` (``baseline``: the column the others are compared with), the one a
+    previous report of ``root`` was given is kept."""
     from mixgail.experiments.plots import plot_curves, plot_profiles
 
     root = Path(root)
-    report = build_report(root, threshold)
+    if baseline is None:
+        baseline = _saved(root, "baseline")
+    report = build_report(root, threshold, baseline)
     if title is None:
-        title = _saved_title(root)
+        title = _saved(root, "title")
     heading = f"# {title}\n\n" if title else ""
     atomic_write_text(root / "table.md", heading + render_markdown(report, threshold))
     atomic_write_text(root / "table.csv", render_csv(report))
@@ -666,13 +674,15 @@ def write_report(root: str | Path, title: str | None = None, threshold: float = 
     )
     plot_profiles({label: [r.final for r in runs] for label, runs in report.runs.items()}, root / "profile.png",
                   title=title)
-    atomic_write_text(root / REPORT_META, json.dumps({"title": title or ""}, indent=2) + "\n")
+    meta = {"title": title or "", **({"baseline": baseline} if baseline is not None else {})}
+    atomic_write_text(root / REPORT_META, json.dumps(meta, indent=2) + "\n")
     return report
 
 
-def _saved_title(root: Path) -> str | None:
+def _saved(root: Path, key: str) -> str | None:
+    """What a previous report of ``root`` was given as ``key`` (``title``, ``baseline``)."""
     try:
-        title = json.loads((root / REPORT_META).read_text()).get("title")
+        value = json.loads((root / REPORT_META).read_text()).get(key)
     except (OSError, ValueError, AttributeError):
         return None
-    return title if isinstance(title, str) and title else None
+    return value if isinstance(value, str) and value else None
