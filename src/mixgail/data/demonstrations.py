@@ -1,4 +1,4 @@
-"""Demonstration datasets: state-action pairs labelled ``expert`` or ``negative``.
+"""Demonstration datasets: state-action pairs labelled ``expert``, ``negative`` or ``unlabelled``.
 
 A :class:`Demonstrations` holds N state-action pairs as flat arrays (the paper counts pairs,
 not episodes) plus one :class:`EpisodeInfo` per episode. On disk a dataset is a **Minari
@@ -7,12 +7,20 @@ chooses, so ``minari.MinariDataset(path)`` reads it as it is; mixgail's own fiel
 the ``"mixgail"`` key of ``metadata.json`` and in the attributes of each ``episode_<i>`` group.
 The schema and the reasons for choosing Minari are in docs/datasets.md.
 
+Roles and confidence (issue 30). A dataset's ``label`` is the role it is meant for: ``expert``,
+``negative``, or ``unlabelled`` (a pool mixed from labelled sets by :mod:`mixgail.data.pool`,
+whose episodes keep their ground-truth label in :attr:`EpisodeInfo.label`; a method that must
+not see it takes :meth:`Demonstrations.without_labels`). Any dataset may carry a per-pair
+``confidence`` in [0, 1] (None: not given; a method that needs one asks for it with
+:meth:`Demonstrations.require_confidence`) and a score reference.
+
 Nothing here pickles: loading reads JSON and numeric HDF5 arrays only, so it never runs code
 from the file. Saving is atomic (a temporary directory next to the target, then a rename).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -34,7 +42,13 @@ FORMAT_NAME = "mixgail-demonstrations"
 FORMAT_VERSION = 1
 """Schema version written by this code; loading refuses newer versions."""
 LABELS = ("expert", "negative")
-"""The two kinds of demonstrations (expert drives, and negative ones such as crashes)."""
+"""The two kinds of demonstrations (expert drives, and negative ones such as crashes): the
+ground truth an episode can have."""
+UNLABELLED = "unlabelled"
+"""The role of a pool whose labels a method must not see (and an episode's label when its
+ground truth is unknown)."""
+ROLES = (*LABELS, UNLABELLED)
+"""The labels a dataset can have."""
 
 CRASH_INFO_KEYS = ("collision", "collisions", "crashed")
 """Info keys that report a crash; any of them > 0 on a terminated step counts."""
@@ -57,7 +71,8 @@ class EpisodeInfo:
     """
 
     label: str
-    """"expert" or "negative"."""
+    """"expert" or "negative", the episode's ground truth; in an ``unlabelled`` dataset also
+    "unlabelled" (ground truth unknown). In a labelled dataset it is the dataset's label."""
     episode_return: float
     """Undiscounted true-reward return of the complete episode."""
     length: int
@@ -105,7 +120,8 @@ class Demonstrations:
     env_id: str
     """Gymnasium id of the env the data came from."""
     label: str
-    """"expert" or "negative": the label of every episode."""
+    """The dataset's role: "expert" or "negative" (the label of every episode), or "unlabelled"
+    (a pool; its episodes keep their ground truth, see :meth:`without_labels`)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments the env was made with (JSON-serialisable)."""
     created_by: str = ""
@@ -126,6 +142,13 @@ class Demonstrations:
     """The env's single observation space (stored in the Minari metadata); None: unknown."""
     action_space: gym.spaces.Box | None = None
     """The env's single action space; None: unknown."""
+    confidence: np.ndarray | None = None
+    """(N,) float32 in [0, 1]: how much each pair is to be trusted as expert behaviour (the
+    confidence or weight of 2IWIL / IC-GAIL); None: not given (every dataset written before
+    issue 30). Methods that need it call :meth:`require_confidence`."""
+    mixed_from: dict[str, Any] | None = None
+    """A pool made by :func:`mixgail.data.pool.mix_demonstrations`: ``{"seed": S, "sets":
+    [{"path", "label", "pairs", "episodes"}, ...]}`` (JSON); None for any other dataset."""
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -191,6 +214,50 @@ class Demonstrations:
         """Distinct source policies, in order of first appearance."""
         return tuple(dict.fromkeys(ep.source for ep in self.episodes))
 
+    @property
+    def pair_labels(self) -> np.ndarray:
+        """(N,) str: the ground-truth label of each pair (its episode's), for checks and
+        analysis; a method that must not see labels never reads it (:meth:`without_labels`)."""
+        labels = np.array([ep.label for ep in self.episodes], dtype=f"<U{len(UNLABELLED)}")
+        return labels[self.episode_id]
+
+    def ground_truth(self) -> dict[str, dict[str, int]]:
+        """{label: {"episodes": E_l, "pairs": N_l}} over the episodes' labels, in LABELS order."""
+        counts = np.bincount(self.episode_id, minlength=self.num_episodes)
+        result: dict[str, dict[str, int]] = {}
+        for name in ROLES:
+            pick = [i for i, ep in enumerate(self.episodes) if ep.label == name]
+            if pick:
+                result[name] = {"episodes": len(pick), "pairs": int(counts[pick].sum())}
+        return result
+
+    def require_confidence(self, method: str, where: str = "") -> np.ndarray:
+        """The (N,) confidence a method that weights pairs needs; a one-line MixgailError naming
+        ``method`` and ``where`` (the dataset's path) when the dataset has none."""
+        if self.confidence is None:
+            raise MixgailError(
+                f"{where or 'the dataset'}: {method} needs a per-pair confidence and this {self.label} dataset has "
+                "none (mixgail datasets mix --confidence labels gives a pool one)"
+            )
+        return self.confidence
+
+    def without_labels(self) -> Demonstrations:
+        """The dataset as a method that must not see labels gets it: labelled ``unlabelled``,
+        with every trace of the ground truth removed: each episode's label ("unlabelled"),
+        source ("hidden"), seed, sub-env, crash flag and return, the per-step infos (crash flag,
+        progress), the true rewards (zeros) and ``mixed_from``. What stays is the transitions
+        (obs, actions, next_obs, terminated, truncated, episodes' lengths and cuts), the
+        confidence, the env and the score reference (the scale, not a label)."""
+        hidden = tuple(
+            EpisodeInfo(label=UNLABELLED, episode_return=0.0, length=ep.length, crashed=False, source="hidden",
+                        seed=None, cut=ep.cut, env_index=0)
+            for ep in self.episodes
+        )  # fmt: skip
+        return dataclasses.replace(
+            self, label=UNLABELLED, episodes=hidden, rewards=np.zeros_like(self.rewards), infos={}, reset_infos={},
+            failures_dropped=0, mixed_from=None,
+        )  # fmt: skip
+
     def episode_slice(self, index: int) -> slice:
         """The pairs of episode ``index`` as a slice into the flat arrays."""
         starts = self._episode_starts()
@@ -230,8 +297,8 @@ def _validate(demos: Demonstrations) -> None:
     for name in ("obs", "actions", "next_obs", "rewards"):
         if not np.all(np.isfinite(getattr(demos, name))):
             raise MixgailError(f"demonstrations: {name} contains NaN or inf")
-    if demos.label not in LABELS:
-        raise MixgailError(f"demonstrations: label {demos.label!r} is not one of {LABELS}")
+    if demos.label not in ROLES:
+        raise MixgailError(f"demonstrations: label {demos.label!r} is not one of {', '.join(ROLES)}")
 
     ids = demos.episode_id
     num_episodes = len(demos.episodes)
@@ -253,7 +320,12 @@ def _validate(demos: Demonstrations) -> None:
         raise MixgailError("demonstrations: a pair is both terminated and truncated")
     counts = np.diff(np.concatenate([[-1], ends]))  # pairs stored per episode
     for index, (episode, stored) in enumerate(zip(demos.episodes, counts, strict=True)):
-        if episode.label != demos.label:
+        if demos.label == UNLABELLED:
+            if episode.label not in ROLES:
+                raise MixgailError(
+                    f"demonstrations: episode {index} is labelled {episode.label!r}, not one of {', '.join(ROLES)}"
+                )
+        elif episode.label != demos.label:
             raise MixgailError(
                 f"demonstrations: episode {index} is labelled {episode.label!r}, "
                 f"the dataset {demos.label!r}"
@@ -281,6 +353,28 @@ def _validate(demos: Demonstrations) -> None:
     inner = np.flatnonzero(steps == 0)
     if not np.array_equal(demos.next_obs[inner], demos.obs[inner + 1]):
         raise MixgailError("demonstrations: next_obs[t] != obs[t+1] inside an episode")
+    if demos.confidence is not None:
+        object.__setattr__(demos, "confidence", _checked_confidence(demos.confidence, n, demos.episode_id))
+    if demos.mixed_from is not None and not isinstance(demos.mixed_from, dict):
+        raise MixgailError(f"demonstrations: mixed_from must be a JSON object, got {type(demos.mixed_from).__name__}")
+
+
+def _checked_confidence(values: Any, n: int, episode_id: np.ndarray) -> np.ndarray:
+    """(N,) float32 in [0, 1], or a one-line MixgailError naming the first bad pair."""
+    try:
+        confidence = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MixgailError("demonstrations: confidence is not an array of numbers") from None
+    if confidence.ndim != 1 or confidence.shape[0] != n:
+        raise MixgailError(f"demonstrations: confidence has shape {confidence.shape}, expected ({n},), one per pair")
+    bad = np.flatnonzero(~((confidence >= 0.0) & (confidence <= 1.0)))  # NaN fails both
+    if bad.size:
+        k = int(bad[0])
+        raise MixgailError(
+            f"demonstrations: confidence of pair {k} (episode {int(episode_id[k])}) is {confidence[k]:g}, not in "
+            f"[0, 1] ({bad.size} such pair(s))"
+        )
+    return confidence.astype(np.float32)
 
 
 def check_fits_env(demos: Demonstrations, env: str | gym.Env | Any, where: str = "dataset") -> None:
@@ -374,6 +468,8 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
         storage.update_episodes(buffers)
         storage.update_episode_metadata([_episode_attrs(ep) for ep in demos.episodes])
         storage.update_metadata(_dataset_metadata(demos, target.name))
+        if demos.confidence is not None:
+            _write_confidence(tmp / _DATA_FILE, demos.confidence, starts)
         _replace(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -381,11 +477,24 @@ def save_demonstrations(demos: Demonstrations, path: str | os.PathLike, force: b
     return target
 
 
+def _write_confidence(data_file: Path, confidence: np.ndarray, starts: np.ndarray) -> None:
+    """Each episode's (T,) float32 confidence as ``episode_<i>/confidence`` (Minari reads the
+    groups' own keys only, so it ignores this one)."""
+    import h5py
+
+    with h5py.File(data_file, "a") as handle:
+        for index in range(len(starts) - 1):
+            handle[f"episode_{index}"].create_dataset(
+                "confidence", data=confidence[int(starts[index]) : int(starts[index + 1])], dtype=np.float32
+            )
+
+
 def _size_bound(demos: Demonstrations) -> int:
     """Bytes a saved dataset takes at most: its arrays twice over plus HDF5's overhead
     (about 24 KB per file and 15 KB per episode, measured), with a margin."""
     arrays = sum(a.nbytes for a in (demos.obs, demos.actions, demos.rewards, demos.terminated,
                                     demos.truncated)) + demos.num_episodes * demos.obs[0].nbytes
+    arrays += demos.confidence.nbytes if demos.confidence is not None else 0
     return 2 * arrays + 64 * 1024 + 24 * 1024 * demos.num_episodes
 
 
@@ -466,6 +575,10 @@ def _dataset_metadata(demos: Demonstrations, name: str) -> dict[str, Any]:
             "created_by": demos.created_by,
             **({"failures_dropped": demos.failures_dropped} if demos.failures_dropped else {}),
             **({"score_reference": demos.score_reference.to_dict()} if demos.score_reference else {}),
+            # Written only where present, so a dataset without them is byte for byte as before.
+            **({"confidence": True} if demos.confidence is not None else {}),
+            **({"ground_truth": demos.ground_truth()} if demos.label == UNLABELLED else {}),
+            **({"mixed_from": demos.mixed_from} if demos.mixed_from is not None else {}),
         },
     }
 
@@ -523,8 +636,9 @@ def load_demonstrations(
     have consistent lengths and shapes; no NaN or inf; and, when ``env`` is given (an env id,
     env or vector env), the dataset comes from that env and its shapes fit it.
 
-    ``label`` ("expert" / "negative") labels a dataset that has none (a Minari dataset not made
-    by mixgail); a mixgail dataset keeps its own label. The episodes of such a dataset get the
+    ``label`` ("expert" / "negative" / "unlabelled") labels a dataset that has none (a Minari
+    dataset not made by mixgail); a mixgail dataset keeps its own label. A declared per-pair
+    confidence is read and checked (present in every episode, one number in [0, 1] per pair). The episodes of such a dataset get the
     complete-episode facts from its arrays: return = sum of rewards, length = stored steps,
     crashed = terminated with the info crash flag set where the dataset stores one.
     """
@@ -549,7 +663,7 @@ def load_demonstrations(
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise MixgailError(f"{root}: corrupt or truncated data file ({message})") from None
-    obs, actions, next_obs, rewards, terminated, truncated, episode_id = arrays
+    obs, actions, next_obs, rewards, terminated, truncated, episode_id, confidence = arrays
     if obs_shape and (obs.shape[1:] != obs_shape or actions.shape[1:] != action_shape):
         raise MixgailError(
             f"{root}: arrays have shapes {obs.shape[1:]}/{actions.shape[1:]}, metadata says "
@@ -581,6 +695,8 @@ def load_demonstrations(
             reset_infos=infos[1],
             observation_space=spaces[0],
             action_space=spaces[1],
+            confidence=confidence,
+            mixed_from=info.get("mixed_from"),
         )
     except MixgailError as exc:
         raise MixgailError(f"{root}: {str(exc).removeprefix('demonstrations: ')}") from None
@@ -600,6 +716,8 @@ _METADATA_TYPES = {
     "obs_shape": (lambda v: isinstance(v, list) and all(map(_is_count, v)), "a list of integers"),
     "action_shape": (lambda v: isinstance(v, list) and all(map(_is_count, v)), "a list of integers"),
     "env_kwargs": (lambda v: v is None or isinstance(v, dict), "an object"),
+    "confidence": (lambda v: isinstance(v, bool), "true or false"),
+    "mixed_from": (lambda v: v is None or isinstance(v, dict), "an object"),
 }
 """What each value under ``metadata.json["mixgail"]`` must be (check, description)."""
 
@@ -638,8 +756,8 @@ def _dataset_facts(meta: dict[str, Any], root: Path, label: str | None) -> dict[
             f"{root}: a Minari dataset not made by mixgail carries no expert/negative label; give it one "
             "(mixgail train: --expert PATH / --negative PATH; datasets info: --label; Python: label=...)"
         )
-    if label not in LABELS:
-        raise MixgailError(f"label must be one of {', '.join(LABELS)}, got {label!r}")
+    if label not in ROLES:
+        raise MixgailError(f"label must be one of {', '.join(ROLES)}, got {label!r}")
     if not isinstance(meta.get("total_episodes"), int) or not isinstance(meta.get("total_steps"), int):
         raise MixgailError(f"{root}: {_METADATA_FILE} total_episodes / total_steps are not integers")
     ours = meta.get("mixgail") if isinstance(meta.get("mixgail"), dict) else {}
@@ -653,6 +771,7 @@ def _dataset_facts(meta: dict[str, Any], root: Path, label: str | None) -> dict[
         "created_by": f"minari {meta.get('minari_version', '?')}",
         "source": f"minari({meta.get('dataset_id', root.name)}: {meta.get('algorithm_name') or 'unknown policy'})",
         "score_reference": ours.get("score_reference"),  # mixgail datasets add-reference writes it here
+        "foreign": True,
     }
 
 
@@ -720,12 +839,14 @@ def _read_episodes(
 ) -> tuple[list[EpisodeInfo], tuple, tuple[dict[str, np.ndarray], dict[str, np.ndarray]]]:
     """Read every ``episode_<i>`` group into flat arrays; checks each episode's lengths.
 
-    Returns the episodes, the flat arrays and (step infos (N,), reset infos (E,)) per key. A
+    Returns the episodes, the flat arrays (the last: the (N,) confidence, None where the dataset
+    declares none) and (step infos (N,), reset infos (E,)) per key. A
     mixgail dataset's episode attributes give each :class:`EpisodeInfo`; for any other Minari
     dataset they are derived from the arrays (:func:`load_demonstrations`).
     """
     episodes: list[EpisodeInfo] = []
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "act", "next", "rew", "term", "trunc", "id")}
+    confidence: list[np.ndarray] = []
     step_infos: list[dict[str, np.ndarray]] = []
     reset_infos: list[dict[str, float]] = []
     if num_episodes < 1:
@@ -756,6 +877,19 @@ def _read_episodes(
             if column.shape != (steps,):
                 raise MixgailError(f"{root}: episode_{index} {key} has shape {column.shape}, expected ({steps},)")
             columns[key] = column
+        if "confidence" in group and facts.get("confidence"):
+            item = group["confidence"]
+            if not hasattr(item, "dtype") or item.dtype.kind not in "biuf" or item.shape != (steps,):
+                raise MixgailError(
+                    f"{root}: episode_{index} confidence has shape {getattr(item, 'shape', None)}, expected ({steps},) "
+                    "numbers"
+                )
+            confidence.append(np.asarray(item[()], dtype=np.float64))
+        declared = bool(facts.get("confidence"))  # a mixgail dataset gives one for every pair or for none
+        if "confidence" in group and not declared and not facts.get("foreign"):
+            raise MixgailError(f"{root}: episode_{index} has a confidence that {_METADATA_FILE} does not declare")
+        if declared and "confidence" not in group:
+            raise MixgailError(f"{root}: episode_{index} has no confidence, {_METADATA_FILE} declares one for every pair")
         step, first = _episode_infos(group, steps)
         step_infos.append(step)
         reset_infos.append(first)
@@ -795,7 +929,7 @@ def _read_episodes(
     infos = {k: np.concatenate([row.get(k, np.full(len(a), np.nan)) for row, a in zip(step_infos, parts["act"])])
              for k in keys}  # fmt: skip
     firsts = {k: np.array([row.get(k, np.nan) for row in reset_infos], np.float64) for k in keys}
-    return episodes, flat, (infos, firsts)
+    return episodes, (*flat, np.concatenate(confidence) if confidence else None), (infos, firsts)
 
 
 def _episode_infos(group: Any, steps: int) -> tuple[dict[str, np.ndarray], dict[str, float]]:
@@ -918,6 +1052,13 @@ def summarize(demos: Demonstrations) -> Mapping[str, Any]:
         **{f"{k} episodes": v for k, v in episode_ends(demos).items()},
         "crash rate": demos.crash_rate,
         **({"failed episodes left out": demos.failures_dropped} if demos.failures_dropped else {}),
+        # Rows only where there is something to say, so an older dataset's summary is unchanged.
+        **({"ground truth": "; ".join(f"{k}: {v['episodes']} episodes, {v['pairs']} pairs"
+                                      for k, v in demos.ground_truth().items())} if demos.label == UNLABELLED else {}),
+        **({"mixed from": ", ".join(f"{s.get('path')} ({s.get('label')})" for s in demos.mixed_from.get("sets", []))
+            + f"; seed {demos.mixed_from.get('seed')}"} if demos.mixed_from else {}),
+        **({"confidence": f"mean {float(demos.confidence.mean()):.4g} (min {float(demos.confidence.min()):.4g}, "
+                          f"max {float(demos.confidence.max()):.4g})"} if demos.confidence is not None else {}),
         "sources": ", ".join(demos.sources),
         "created by": demos.created_by,
         **_reference_summary(demos.score_reference),
@@ -926,7 +1067,8 @@ def summarize(demos: Demonstrations) -> Mapping[str, Any]:
 
 def _reference_summary(ref: ScoreReference | None) -> dict[str, Any]:
     if ref is None:
-        return {"score reference": "none (expert datasets get one: mixgail datasets add-reference PATH)"}
+        return {"score reference": "none (expert datasets get one: mixgail datasets add-reference PATH; any other: "
+                                   "add-reference PATH --policy EXPERT or --from EXPERT_SET)"}
     return {
         "score reference: expert return": ref.expert_return,
         "score reference: random return": ref.random_return,
@@ -937,14 +1079,14 @@ def _reference_summary(ref: ScoreReference | None) -> dict[str, Any]:
 
 def store_score_reference(path: str | os.PathLike, reference: ScoreReference) -> None:
     """Write ``reference`` into the dataset's metadata.json (atomically; the data file is not
-    touched). The dataset must be a valid expert dataset, or a Minari dataset not made by
-    mixgail (which then counts as expert data; the reference goes under its "mixgail" key)."""
+    touched). The dataset must be valid; any label will do (issue 30: a run on an unlabelled
+    pool and negative data scores against the pool's reference, copied from the expert set or
+    measured from a named expert). A Minari dataset not made by mixgail gets it under its
+    "mixgail" key."""
     from mixgail.checkpoint import atomic_write_text
 
     root = Path(path)
-    demos = load_demonstrations(root, label="expert")  # a Minari dataset not made by mixgail: as expert data
-    if demos.label != "expert":
-        raise MixgailError(f"{root}: a score reference belongs to an expert dataset, this one is {demos.label!r}")
+    load_demonstrations(root, label="expert")  # validates; a Minari dataset not made by mixgail: as expert data
     meta = _read_json(root)
     if not isinstance(meta.get("mixgail"), dict):
         meta["mixgail"] = {}
