@@ -1,4 +1,4 @@
-"""`mixgail collect`, `mixgail datasets info|add-reference|export-minari`."""
+"""`mixgail collect`, `mixgail datasets info|mix|add-reference|export-minari`."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def collect(
         ..., "--policy", help="'scripted' (the envs' pure-pursuit driver) or a policy checkpoint path."
     ),
     pairs: int = typer.Option(..., "--pairs", help="Exact number of state-action pairs to keep."),
-    label: str = typer.Option(..., "--label", help="expert | negative."),
+    label: str = typer.Option(..., "--label", help="expert | negative (an unlabelled pool: mixgail datasets mix)."),
     seed: int = typer.Option(..., "--seed", help="Seed (sub-env i is reset with seed + i)."),
     out: Path = typer.Option(..., "--out", help="Dataset path to write (a Minari dataset directory)."),
     noise: float = typer.Option(
@@ -133,7 +133,8 @@ def _reference_line(ref: ScoreReference) -> str:
 def info(
     path: Path = typer.Argument(..., help="Dataset path (a mixgail dataset or any Minari dataset directory)."),
     label: str | None = typer.Option(
-        None, "--label", help="expert | negative: the label of a Minari dataset not made by mixgail (it has none)."
+        None, "--label", help="expert | negative | unlabelled: the label of a Minari dataset not made by mixgail "
+        "(it has none)."
     ),
 ) -> None:
     """Print pair and episode counts, label, env, returns, lengths, crash rate, sources."""
@@ -155,25 +156,79 @@ def info(
     Console(width=200).print(table)
 
 
+@datasets_app.command("mix")
+def mix(
+    sets: list[Path] = typer.Argument(..., help="Labelled datasets of one env (expert and negative sets)."),
+    seed: int = typer.Option(..., "--seed", help="Seeds the shuffled order of the pool's episodes."),
+    out: Path = typer.Option(..., "--out", help="Dataset path to write (a Minari dataset directory)."),
+    confidence: str = typer.Option(
+        "keep", "--confidence", help="keep: the sets' own per-pair confidence (or none) | labels: 1 for expert pairs, "
+        "0 for negative ones."
+    ),
+    force: bool = typer.Option(False, "--force", help="Replace an existing mixgail dataset at --out (nothing else is ever replaced)."),
+) -> None:
+    """Write an unlabelled pool: every episode of the given sets, shuffled, each keeping its
+    ground-truth label in the metadata (hidden from methods that must not see it), with the
+    expert set's score reference."""
+    from mixgail.data.demonstrations import load_demonstrations, save_demonstrations
+    from mixgail.data.pool import mix_demonstrations
+    from mixgail.outputs import claim_output, replace_message
+
+    demos = [load_demonstrations(path) for path in sets]  # every set checked before anything is written
+    pool = mix_demonstrations(demos, seed, paths=[str(p) for p in sets], confidence=confidence)
+    with claim_output(out, "dataset", force=force) as lock:
+        save_demonstrations(pool, out, force=force)
+    if lock.replaces:
+        typer.echo(replace_message(out, "dataset", done=True), err=True)
+    truth = ", ".join(f"{v['pairs']} {k} pairs ({v['episodes']} episodes)" for k, v in pool.ground_truth().items())
+    typer.echo(f"wrote {out}: {pool.num_pairs} unlabelled pairs, {pool.num_episodes} episodes; ground truth {truth}"
+               + ("" if pool.confidence is None else f"; confidence mean {float(pool.confidence.mean()):.4g}"))
+    if pool.score_reference is not None:
+        typer.echo(_reference_line(pool.score_reference))
+    else:
+        typer.echo(f"no expert set with a score reference: add one with mixgail datasets add-reference {out} "
+                   "--policy EXPERT (or --from EXPERT_SET)")
+
+
 @datasets_app.command("add-reference")
 def add_reference(
-    path: Path = typer.Argument(..., help="Expert dataset path."),
+    path: Path = typer.Argument(..., help="Dataset path (an expert set; any other with --policy or --from)."),
     policy: str | None = typer.Option(
         None, "--policy", help="The expert to re-run: 'scripted' or a policy checkpoint (default: the dataset's "
         "recorded source, when it can be re-run)."
     ),
     speed_scale: float = typer.Option(1.0, "--speed-scale", help="Scripted driver only: its target-speed multiplier."),
+    copy_from: Path | None = typer.Option(
+        None, "--from", help="Copy the score reference of this dataset (the expert set of the same env) instead of "
+        "measuring one."
+    ),
 ) -> None:
     """Measure the dataset's score reference (R_expert, R_random on the env's evaluation
-    episodes) and store it in its metadata.json."""
+    episodes), or copy another dataset's, and store it in its metadata.json."""
     from mixgail.data.demonstrations import load_demonstrations, store_score_reference
     from mixgail.data.score_reference import ExpertSource, source_from_record
     from mixgail.evaluation import measure_score_reference
     from mixgail.evaluation import eval_protocol
 
     demos = load_demonstrations(path, label="expert")  # a Minari dataset without a label: expert data
-    if demos.label != "expert":
-        raise MixgailError(f"{path}: a score reference belongs to an expert dataset, this one is {demos.label!r}")
+    if copy_from is not None:
+        if policy is not None:
+            raise MixgailError("--from copies a score reference, --policy measures one: give one of them")
+        from mixgail.envs.make import canonical_env_id
+
+        origin = load_demonstrations(copy_from, label="expert")
+        if canonical_env_id(origin.env_id) != canonical_env_id(demos.env_id) or origin.env_kwargs != demos.env_kwargs:
+            raise MixgailError(f"--from {copy_from} holds data of {origin.env_id} {origin.env_kwargs}, "
+                               f"{path} of {demos.env_id} {demos.env_kwargs}")  # fmt: skip
+        if origin.score_reference is None:
+            raise MixgailError(f"--from {copy_from}: the dataset has no score reference")
+        store_score_reference(path, origin.score_reference)
+        typer.echo(f"{path}: " + _reference_line(origin.score_reference) + f" (copied from {copy_from})")
+        return
+    if demos.label != "expert" and policy is None:
+        # A negative set's or a pool's recorded sources are not the expert: name it.
+        raise MixgailError(f"{path} is a {demos.label} dataset: name the expert with --policy scripted|CHECKPOINT, "
+                           "or copy the expert set's reference with --from EXPERT_SET")  # fmt: skip
     if policy is not None:
         source = ExpertSource.from_policy_arg(policy, speed_scale)
     else:

@@ -41,7 +41,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mixgail.data.demonstrations import LABELS, STEP_INFO_KEYS, Demonstrations, EpisodeInfo
+from mixgail.data.demonstrations import LABELS, STEP_INFO_KEYS, UNLABELLED, Demonstrations, EpisodeInfo
 from mixgail.data.failure import FailureRule
 from mixgail.data.rollout import Driver, RolloutState, collect_rollout
 from mixgail.errors import MixgailError
@@ -165,8 +165,7 @@ def collect_demonstrations(
     """
     if num_pairs <= 0:
         raise MixgailError(f"--pairs must be > 0, got {num_pairs}")
-    if label not in LABELS:
-        raise MixgailError(f"--label must be one of {', '.join(LABELS)}, got {label!r}")
+    _check_label(label)
     if max_env_steps is None:
         spec_limit = _episode_limit(env_id)
         max_env_steps = 20 * num_pairs + 100 * spec_limit
@@ -268,6 +267,15 @@ def collect_demonstrations(
         demos, observation_space=env.single_observation_space, action_space=env.single_action_space,
         failures_dropped=int(dropped),
     )
+
+
+def _check_label(label: str) -> None:
+    """A collected set is expert or negative; an unlabelled pool is mixed from such sets."""
+    if label == UNLABELLED:
+        raise MixgailError("--label unlabelled: a pool is mixed from labelled sets, not collected; collect an expert "
+                           "and a negative set, then: mixgail datasets mix EXPERT_SET NEGATIVE_SET --seed S --out PATH")
+    if label not in LABELS:
+        raise MixgailError(f"--label must be one of {', '.join(LABELS)}, got {label!r}")
 
 
 def _episode_limit(env_id: str) -> int:
@@ -429,8 +437,7 @@ def collect(
 
     if num_pairs <= 0:
         raise MixgailError(f"--pairs must be > 0, got {num_pairs}")
-    if label not in LABELS:
-        raise MixgailError(f"--label must be one of {', '.join(LABELS)}, got {label!r}")
+    _check_label(label)
     env_id = resolve_env_id(env_id)
     FailureRule.for_env(env_id, crash_key, crash_below)  # a bad rule: one line, before any work
     measured = None
