@@ -1,4 +1,4 @@
-"""The score scale of an expert dataset: R_expert and R_random under the env's evaluation protocol.
+"""The score scale of an env's data: R_expert and R_random under the env's evaluation protocol.
 
 Scaled performance is ``(R - R_random) / (R_expert - R_random)`` on every env
 (docs/evaluation.md): 1.0 is the expert, 0.0 a uniformly random policy. Both references are
@@ -12,7 +12,11 @@ evaluated on (:class:`mixgail.evaluation.EvalProtocol`):
 So the expert scores 1.0 on its own reference by construction (exactly, for deterministic
 envs: the same driver on the same start states), and every run that uses the dataset shares
 one scale. The reference lives in the dataset's ``metadata.json`` under
-``mixgail.score_reference`` and is copied into each run's ``config.json``. This module holds
+``mixgail.score_reference`` and is copied into each run's ``config.json``. It need not sit on an
+expert dataset (issue 30): an unlabelled pool gets its expert set's when it is mixed
+(:mod:`mixgail.data.pool`), and ``mixgail datasets add-reference PATH --from EXPERT_SET`` copies
+one onto any dataset (or ``--policy`` measures one), so a run on unlabelled and negative data
+scores on the env's one scale. This module holds
 the record only (datasets load without the envs); :func:`mixgail.evaluation.measure_score_reference`
 measures it.
 """
