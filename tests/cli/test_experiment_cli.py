@@ -97,3 +97,24 @@ def test_stabiliser_settings_reach_every_run() -> None:
     specs = make_specs(preset, 1, Path("out"), data, overrides)
     assert all((s.config["disc_grad_penalty"], s.config["disc_grad_penalty_target"], s.config["disc_spectral_norm"],
                 s.config["disc_replay"], s.config["disc_max_accuracy"]) == (10.0, "r1", True, 4, 0.9) for s in specs)
+
+
+def test_env_kwargs_reach_the_preset_and_bad_ones_are_refused(tmp_path, capsys) -> None:
+    from mixgail.cli import main
+    from mixgail.cli.experiments import env_kwargs_of
+    from mixgail.errors import MixgailError
+
+    envs = ["mixgail/RCCar-v0", "mixgail/Racing-v0"]
+    assert env_kwargs_of(envs, ["mixgail/RCCar-v0:lidar_noise=0.05", "Racing-v0:track=oval"]) == {
+        "mixgail/RCCar-v0": {"lidar_noise": 0.05}, "mixgail/Racing-v0": {"track": "oval"}}
+    assert env_kwargs_of(envs[:1], ["lidar_noise=0.05,steer_noise=0.1"]) == {
+        "mixgail/RCCar-v0": {"lidar_noise": 0.05, "steer_noise": 0.1}}
+    for items, message in ((["lidar_noise=0.05"], "name its env"),
+                           (["Pendulum-v1:g=9"], "is not one of the --env"),
+                           (["RCCar-v0:lidar_noise=0.1", "RCCar-v0:steer_noise=0.1"], "given twice"),
+                           (["RCCar-v0:notakey"], "expected KEY=VALUE")):
+        with pytest.raises(MixgailError, match=message):
+            env_kwargs_of(envs, items)
+    out = tmp_path / "x"
+    assert main(["experiment", "table1", "--env", "RCCar-v0", "--out", str(out), "--env-kwargs", "bogus=1"]) == 1
+    assert "bogus" in capsys.readouterr().err and not out.exists()

@@ -66,6 +66,46 @@ def _check_sweep_options(seeds: int, steps: int, backend: str, pairs: int) -> No
         raise MixgailError(f"--pairs must be >= 2, got {pairs}")
 
 
+_ENV_KWARGS_HELP = ("[ENV:]KEY=VALUE,...: keyword arguments of an env's constructor for its data and every run "
+                    "(e.g. mixgail/Torcs-v0:track=e-track-2); repeatable, one per env; without ENV: the only --env.")
+
+
+def env_kwargs_of(envs: list[str], items: list[str]) -> dict[str, dict]:
+    """``--env-kwargs`` items as {env id: kwargs} for the resolved ``envs``, each checked by making
+    the env once (an unknown keyword or a bad value: a one-line error before anything is written)."""
+    import gymnasium as gym
+
+    from mixgail.cli.options import _keywords
+    from mixgail.envs.make import resolve_env_id
+    from mixgail.errors import MixgailError
+
+    out: dict[str, dict] = {}
+    for item in items:
+        head, sep, rest = item.partition(":")
+        if sep and "=" not in head:  # ENV:KEY=VALUE,...
+            env, text = resolve_env_id(head), rest
+        elif len(envs) == 1:
+            env, text = envs[0], item
+        else:
+            raise MixgailError(f"--env-kwargs {item!r}: name its env (ENV:KEY=VALUE,...) when there are several --env")
+        if env not in envs:
+            raise MixgailError(f"--env-kwargs {item!r}: {env} is not one of the --env ({', '.join(envs)})")
+        if env in out:
+            raise MixgailError(f"--env-kwargs: {env} is given twice")
+        try:
+            kwargs = _keywords(text)
+        except ValueError as exc:
+            raise MixgailError(f"--env-kwargs {item!r}: {exc}") from None
+        try:
+            gym.make(env, **kwargs).close()
+        except MixgailError:
+            raise
+        except Exception as exc:  # the env's own complaint, in one line
+            raise MixgailError(f"--env-kwargs {item!r}: {env} refuses them ({str(exc).splitlines()[0][:200]})") from None
+        out[env] = kwargs
+    return out
+
+
 @app.command()
 def experiment(
     preset: str = typer.Argument(..., help="table1 | table2 | table3 (the paper's tables) | matrix (GAIL vs MixGAIL with the defaults vs with the paper's settings) | verdict (the test stage's five columns, with --tuned)."),
@@ -86,6 +126,7 @@ def experiment(
     draw: int = typer.Option(0, "--draw", help="The data draw (0-4) of the stage: other seeds for the expert, the negatives' PPO run and their collection."),
     protocol: Path = typer.Option(None, "--protocol", help="--stage test: the committed protocol file (docs/results/protocol.json) that plans this run."),
     expert_source: str = typer.Option("auto", "--expert-source", help="What makes the expert data: auto (the env's default: the scripted driver on RCCar-v0 and Racing-v0, a PPO expert trained on the true reward on Torcs-v0 and every other env) | scripted | ppo | PATH (a policy checkpoint of this env)."),
+    env_kwargs: list[str] = typer.Option([], "--env-kwargs", help=_ENV_KWARGS_HELP),
     negative_source: str = typer.Option("late", "--negative-source", help="Which failing checkpoint of the under-trained PPO run makes the negatives: late (the furthest-driving one that still fails in half its episodes) | middle | early (the one that fails soonest) | PATH (a policy checkpoint of this env)."),
     quiet: bool = quiet_option(),
 ) -> None:
@@ -118,7 +159,8 @@ def experiment(
         planned_env = plan.test_envs.get(resolve_env_id(env))
         if not steps and planned_env is not None:
             steps = planned_env.steps  # the protocol's budget, whatever the env's default becomes
-    chosen = make_preset(preset, resolve_env_id(env), steps or None, pairs=pairs or None)
+    kwargs = env_kwargs_of([resolve_env_id(env)], env_kwargs).get(resolve_env_id(env), {})
+    chosen = make_preset(preset, resolve_env_id(env), steps or None, env_kwargs=kwargs, pairs=pairs or None)
     resolve_expert_source(chosen.env, expert_source)  # an unknown value or another env's policy: refused now
     resolve_negative_source(chosen.env, negative_source)
     chosen = replace(chosen, expert_source=expert_source, negative_source=negative_source)
@@ -169,6 +211,7 @@ def tune(
     settings: list[str] = typer.Option([], "--set", help="KEY=VALUE: a setting shared by every run; repeatable."),
     force: bool = typer.Option(False, "--force", help="Delete and rerun the runs in --out made with other settings."),
     expert_source: str = typer.Option("auto", "--expert-source", help="What makes the expert data on every --env: auto (each env's default) | scripted | ppo | PATH (a policy checkpoint; one --env)."),
+    env_kwargs: list[str] = typer.Option([], "--env-kwargs", help=_ENV_KWARGS_HELP),
     quiet: bool = quiet_option(),
 ) -> None:
     """The same search for every method of a preset: each grid point runs every method with the
@@ -189,7 +232,9 @@ def tune(
 
     from mixgail.experiments.datasets import resolve_expert_source
 
-    per_env = [make_preset(preset, resolve_env_id(e), steps or None, pairs=pairs or None) for e in envs]
+    kwargs = env_kwargs_of([resolve_env_id(e) for e in envs], env_kwargs)
+    per_env = [make_preset(preset, resolve_env_id(e), steps or None, env_kwargs=kwargs.get(resolve_env_id(e)),
+                           pairs=pairs or None) for e in envs]
     for one in per_env:
         resolve_expert_source(one.env, expert_source)  # refused now, before anything is written
     per_env = [replace(one, expert_source=expert_source) for one in per_env]

@@ -83,6 +83,9 @@ class Protocol:
         if preset.expert_source != "auto":  # the protocol's experts are the env profiles' (protocol.md)
             raise MixgailError(f"{where}: its experts are each env's default (--expert-source auto), "
                                f"not {preset.expert_source!r}")
+        if preset.env_kwargs:
+            raise MixgailError(f"{where}: its envs run with their default constructor arguments, not "
+                               f"--env-kwargs {preset.env_kwargs}")
         if preset.negative_source != "late":
             raise MixgailError(f"{where}: its negatives come from each draw's late failing checkpoint "
                                f"(--negative-source late), not {preset.negative_source!r}")
