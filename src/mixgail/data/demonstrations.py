@@ -222,7 +222,7 @@ class Demonstrations:
         return labels[self.episode_id]
 
     def ground_truth(self) -> dict[str, dict[str, int]]:
-        """{label: {"episodes": E_l, "pairs": N_l}} over the episodes' labels, in LABELS order."""
+        """{label: {"episodes": E_l, "pairs": N_l}} over the episodes' labels (ground truth), in ROLES order."""
         counts = np.bincount(self.episode_id, minlength=self.num_episodes)
         result: dict[str, dict[str, int]] = {}
         for name in ROLES:
