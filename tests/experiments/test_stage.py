@@ -19,7 +19,8 @@ from mixgail.experiments.protocol import load_protocol
 from mixgail.experiments.report import build_report, render_markdown
 from mixgail.experiments.runner import make_specs, planned_data, run_experiment
 from mixgail.experiments.searches import DEFAULT_SEARCHES, read_ledger
-from mixgail.experiments.stage import DEV, MAX_DRAWS, MAX_TRAIN_SEEDS, Draw, check_stage, claim_stage
+from mixgail.experiments.stage import (DEMO, DEMO_STAGE, DEV, MAX_DRAWS, MAX_TRAIN_SEEDS, STAGES, Draw,
+                                      check_stage, claim_stage, stage_of_eval_seed)
 
 ENV = "mixgail/RCCar-v0"
 TINY = {"num_envs": 4, "rollout_steps": 32, "eval_every": 128, "eval_episodes": 2, "critic_epochs": 1}
@@ -51,6 +52,35 @@ def test_no_two_draws_share_a_seed_and_the_stages_share_no_evaluation_episode() 
     evaluation = {stage: set(range(Draw(stage).eval_seed, Draw(stage).eval_seed + 1000)) for stage in ("dev", "test")}
     assert not evaluation["dev"] & evaluation["test"]
     assert all(max(_seeds_of(d)) < min(evaluation["dev"]) for d in draws)  # no run seed is an evaluation seed
+
+
+def test_the_demo_stage_shares_no_seed_and_no_evaluation_episode_with_dev_or_test() -> None:
+    # `mixgail demo` runs on DEMO: data, training seeds and evaluation episodes that no dev
+    # selection and no test draw (the protocol's) touches.
+    others = [Draw(stage, d) for stage in ("dev", "test") for d in range(MAX_DRAWS)]
+    demos = [Draw(DEMO_STAGE, d) for d in range(MAX_DRAWS)]
+    assert DEMO == demos[0] and DEMO_STAGE not in STAGES  # not a stage of `mixgail experiment --stage`
+    for i, a in enumerate(demos):
+        for b in others + demos[i + 1:]:
+            assert not _seeds_of(a) & _seeds_of(b), (a.name, b.name)
+    evaluation = {stage: set(range(Draw(stage).eval_seed, Draw(stage).eval_seed + 1000))
+                  for stage in ("dev", "test", DEMO_STAGE)}
+    assert DEMO.eval_seed == 3_000_000 and stage_of_eval_seed(DEMO.eval_seed) == DEMO_STAGE
+    assert not evaluation[DEMO_STAGE] & (evaluation["dev"] | evaluation["test"])
+    assert all(max(_seeds_of(d)) < min(evaluation["dev"]) for d in demos)  # no run seed is an evaluation seed
+    assert (DEMO.expert_seed, DEMO.negative_ppo_seed, DEMO.negative_seed, DEMO.first_train_seed) == (
+        201_000, 202_000, 203_000, 200_500)
+
+
+def test_a_demo_directory_refuses_a_dev_or_test_run_and_the_reverse(tmp_path) -> None:
+    claim_stage(tmp_path / "demo", DEMO)
+    assert json.loads((tmp_path / "demo" / "stage.json").read_text())["stage"] == "demo"
+    for draw in (DEV, Draw("test", 0)):
+        with pytest.raises(MixgailError, match=f"holds demo draw 0's runs or data, not {draw.name}'s"):
+            check_stage(tmp_path / "demo", draw)
+    claim_stage(tmp_path / "dev", DEV)
+    with pytest.raises(MixgailError, match="holds dev draw 0's runs or data, not demo draw 0's"):
+        check_stage(tmp_path / "dev", DEMO)
 
 
 @pytest.mark.parametrize("stage, draw, message", [

@@ -10,16 +10,30 @@ IQM, probability of improvement with CIs; printed and in table.md), the learning
 runs another env's demo instead: the paper's RC-car Table III on RCCar-v0 (where both methods
 reach the expert at once) or GAIL vs MixGAIL on Pendulum-v1. Why Racing-v0, with the
 measurements: docs/results/demo/README.md.
+
+Every demo runs on the demo stage's draw (:data:`mixgail.experiments.stage.DEMO`): data seeds,
+training seeds and evaluation episodes that no dev selection and no test draw used, so what it
+shows was not chosen on the runs it shows. Its data are the same on every host: the expert is
+the scripted driver (deterministic numpy) or a shipped PPO expert, and the under-trained PPO
+policy whose failures are the negatives is shipped too (``demo_sources/<env>/``, made once by
+:func:`make_sources`), since that PPO run trains differently on another host (floating point)
+and so would choose another checkpoint. The demo places the shipped sources into its data
+directory before the data phase, only where the directory has none yet.
 """
 
 from __future__ import annotations
 
+import json
+import re
+import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from mixgail.errors import MixgailError
 from mixgail.experiments.presets import Preset, make_preset, select_methods
+from mixgail.experiments.stage import DEMO, claim_stage
 
 # The report and the runner import scipy and torch, which take seconds: run_demo imports them,
 # so that `mixgail demo --help` (which reads DEMOS and MEASURED_S here) stays free of them.
@@ -68,7 +82,7 @@ class Demo:
             preset = select_methods(preset, self.methods)
         # The title names what runs (a subset of a preset's columns is not the preset).
         title = (f"{'Quick demo' if quick else 'Demo'}: {' vs '.join(m.label for m in preset.methods)} on {env}, "
-                 f"{size.seeds} seeds x {size.steps:,} env steps")
+                 f"{size.seeds} seeds x {size.steps:,} env steps, {DEMO.name}")
         return replace(preset, expert_train_steps=size.expert_train_steps, title=title)
 
 
@@ -128,6 +142,133 @@ def demo_out(out: str | Path, env: str, quick: bool) -> Path:
     return out / "quick" if quick else out
 
 
+SOURCES_DIR = Path(__file__).with_name("demo_sources")
+"""The shipped data sources, one folder per env (:func:`sources_of`)."""
+SOURCES_RECORD = "sources.json"
+"""In a shipped sources folder: how its policies were made (command, commit, host, seeds)."""
+NEGATIVE_RECORD = "negative_source.json"
+EXPERT_FILES = ("policy.pt", "policy_best.pt")
+"""A PPO expert as the data phase reuses it (``data/expert_ppo/``, mixgail/experiments/datasets.py)."""
+
+
+def sources_of(env: str) -> Path:
+    """The folder of ``env``'s shipped sources (``demo_sources/mixgail-Racing-v0``)."""
+    return SOURCES_DIR / env.replace("/", "-")
+
+
+def _copy_new(src: Path, dest: Path) -> None:
+    """Copy ``src`` to ``dest``, which must not exist (the demo never overwrites data)."""
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with src.open("rb") as fin, dest.open("xb") as fout:
+        shutil.copyfileobj(fin, fout)
+
+
+def place_sources(env: str, data_dir: Path, env_kwargs: dict | None = None,
+                  log: Callable[[str], None] = print) -> list[Path]:
+    """Put ``env``'s shipped sources into ``data_dir`` where it holds none of that kind yet:
+    the negatives' checkpoint (``undertrained_ppo/checkpoints/`` and ``negative_source.json``,
+    which the data phase then reuses) where there is no negative source, negative dataset or
+    under-trained run; a PPO expert (``expert_ppo/``) where there is no expert run or dataset.
+    Nothing is overwritten. Returns the files placed (none: ``env`` ships none, or the data
+    directory already has its own)."""
+    shipped = sources_of(env)
+    record_path = shipped / SOURCES_RECORD
+    if not record_path.is_file():
+        return []
+    made = json.loads(record_path.read_text())
+    if dict(env_kwargs or {}) != made.get("env_kwargs", {}):
+        log(f"the shipped sources of {env} were made with env_kwargs {made.get('env_kwargs', {})}, not "
+            f"{env_kwargs}; the data phase makes its own")
+        return []
+    data_dir = Path(data_dir)
+    placed: list[Path] = []
+    negative = shipped / NEGATIVE_RECORD
+    has_negative = ((data_dir / NEGATIVE_RECORD).exists() or (data_dir / "undertrained_ppo").exists()
+                    or any(data_dir.glob("negative_*")))
+    if negative.is_file() and not has_negative:
+        record = json.loads(negative.read_text())
+        name = Path(record["checkpoint"]).name
+        dest = data_dir / "undertrained_ppo" / "checkpoints" / name
+        _copy_new(shipped / name, dest)
+        # The record as the data phase writes it (the checkpoint where it now is), saying where it came from.
+        record = {**record, "checkpoint": str(dest), "shipped": f"mixgail/experiments/demo_sources/{shipped.name}/{name}"}
+        with (data_dir / NEGATIVE_RECORD).open("x") as f:
+            f.write(json.dumps(record, indent=2) + "\n")
+        placed += [dest, data_dir / NEGATIVE_RECORD]
+    expert = shipped / "expert_ppo"
+    has_expert = (data_dir / "expert_ppo").exists() or any(re.fullmatch(r"expert_\d+", p.name)
+                                                           for p in data_dir.glob("expert_*"))
+    if all((expert / f).is_file() for f in EXPERT_FILES) and not has_expert:
+        for f in EXPERT_FILES:
+            _copy_new(expert / f, data_dir / "expert_ppo" / f)
+            placed.append(data_dir / "expert_ppo" / f)
+    if placed:
+        log(f"placed the shipped data sources of {env} (mixgail/experiments/demo_sources/{shipped.name}) in {data_dir}: "
+            + ", ".join(str(p.relative_to(data_dir)) for p in placed))
+    return placed
+
+
+def make_sources(env: str, work: str | Path, quick: bool = False, dest: Path | None = None) -> Path:
+    """Make ``env``'s demo sources once: run the demo's data phase (its preset, :data:`DEMO`'s
+    seeds) into ``work`` without shipped sources, then copy the negatives' chosen checkpoint and
+    its record (and a PPO expert's two policies) into ``dest`` (default :func:`sources_of`) with a
+    :data:`SOURCES_RECORD`. ``env`` is the env the data are made on (the demo's or, ``quick``,
+    its quick size's). Refuses a ``dest`` that exists."""
+    import platform
+    import subprocess
+
+    from mixgail.experiments.runner import prepare_data
+
+    demo = next((d for d in DEMOS.values() if d.env_of(quick) == env), None)
+    if demo is None:
+        raise MixgailError(f"no demo runs on {env} at {'--quick' if quick else 'its default size'}")
+    dest = Path(dest) if dest is not None else sources_of(env)
+    if dest.exists():
+        raise MixgailError(f"{dest} exists; remove it to make the sources again")
+    work = Path(work)
+    preset = demo.make_preset(quick)
+    claim_stage(work, DEMO)
+    started = time.perf_counter()
+    prepare_data(preset, work, draw=DEMO)
+    data = work / "data"
+    dest.mkdir(parents=True)
+    record = json.loads((data / NEGATIVE_RECORD).read_text())
+    chosen = Path(record["checkpoint"])
+    shutil.copyfile(chosen, dest / chosen.name)
+
+    def relative(path: str) -> str:
+        parts = Path(path).parts
+        return str(Path(*parts[parts.index("undertrained_ppo"):]))
+
+    record["checkpoint"] = relative(record["checkpoint"])
+    for c in record.get("candidates", []):
+        c["checkpoint"] = relative(c["checkpoint"])
+    (dest / NEGATIVE_RECORD).write_text(json.dumps(record, indent=2) + "\n")
+    files = [chosen.name, NEGATIVE_RECORD]
+    if (data / "expert_ppo" / "policy_best.pt").exists():
+        (dest / "expert_ppo").mkdir()
+        for f in EXPERT_FILES:
+            shutil.copyfile(data / "expert_ppo" / f, dest / "expert_ppo" / f)
+            files.append(f"expert_ppo/{f}")
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).parent).stdout.strip() or None
+    except OSError:
+        commit = None
+    made = {
+        "env": env, "env_kwargs": dict(preset.env_kwargs), "draw": DEMO.to_dict(),
+        "command": f"python3 -c \"from mixgail.experiments.demo import make_sources; "
+                   f"make_sources({env!r}, {str(work)!r}{', quick=True' if quick else ''})\"",
+        "commit": commit, "host": f"{platform.node()} ({platform.machine()}, {platform.system()})",
+        "seconds": round(time.perf_counter() - started),
+        "files": files,
+        "note": ("made once on one host; another host trains the under-trained PPO (and a PPO expert) to other "
+                 "floats, so it would choose another checkpoint: the demo ships these instead"),
+    }
+    (dest / SOURCES_RECORD).write_text(json.dumps(made, indent=2) + "\n")
+    return dest
+
+
 def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, show_progress: bool = True,
              env: str = DEFAULT_ENV) -> Path:
     """Run the demo of ``env`` into :func:`demo_out` of ``out``; returns the path of its table.md
@@ -144,7 +285,10 @@ def run_demo(out: str | Path, quick: bool = False, workers: int | None = None, s
     size = demo.size(quick)
     preset = demo.make_preset(quick)
     env = demo.env_of(quick)
-    report, _ = run_experiment(preset, size.seeds, out, workers=workers, show_progress=show_progress)
+    # The demo's own stage (stage.json, data/draw.json), then its shipped sources, then the data phase.
+    claim_stage(out, DEMO)
+    place_sources(env, out / "data", preset.env_kwargs)
+    report, _ = run_experiment(preset, size.seeds, out, workers=workers, show_progress=show_progress, draw=DEMO)
     print()
     print(render_markdown(report))
     if env_profile(env).scripted_driver is not None:  # the built-in sims draw their drives

@@ -4,19 +4,19 @@ them apart.
 Choose on dev, judge on test (docs/evaluation.md, "Stages"). A stage and a data draw fix every
 seed an experiment uses:
 
-============  ===========================  ===========================================
-what          dev, draw d                  test, draw d
-============  ===========================  ===========================================
-expert data   1000 + 10,000 d              101,000 + 10,000 d
-PPO expert    1000 + 10,000 d              101,000 + 10,000 d
-expert choice 1,000,000 (d = 0);           105,000 + 10,000 d
+============  ===========================  ==========================  ==========================
+what          dev, draw d                  test, draw d                demo, draw d
+============  ===========================  ==========================  ==========================
+expert data   1000 + 10,000 d              101,000 + 10,000 d          201,000 + 10,000 d
+PPO expert    1000 + 10,000 d              101,000 + 10,000 d          201,000 + 10,000 d
+expert choice 1,000,000 (d = 0);           105,000 + 10,000 d          205,000 + 10,000 d
               5000 + 10,000 d (d > 0)
-negative PPO  2000 + 10,000 d              102,000 + 10,000 d
-negative data 3000 + 10,000 d              103,000 + 10,000 d
-training      0, 1, ... (d = 0);           100,500 + 10,000 d, ...
+negative PPO  2000 + 10,000 d              102,000 + 10,000 d          202,000 + 10,000 d
+negative data 3000 + 10,000 d              103,000 + 10,000 d          203,000 + 10,000 d
+training      0, 1, ... (d = 0);           100,500 + 10,000 d, ...     200,500 + 10,000 d, ...
               500 + 10,000 d, ... (d > 0)
-evaluation    1,000,000 ... (every draw)   2,000,000 ... (every draw)
-============  ===========================  ===========================================
+evaluation    1,000,000 ... (every draw)   2,000,000 ... (every draw)  3,000,000 ... (every draw)
+============  ===========================  ==========================  ==========================
 
 Dev draw 0 is what every experiment ran before stages existed (the data seeds 1000 / 2000 /
 3000 of :mod:`mixgail.experiments.datasets`, training seeds from 0, the env's evaluation
@@ -32,6 +32,12 @@ An experiment directory records its stage in ``stage.json`` and its data directo
 ``data/draw.json``; a directory without them holds dev draw 0. :func:`claim_stage` refuses to
 put a run of one stage or draw where another's runs or data are, which is how a test run can
 never reuse dev data, dev seeds or dev evaluation episodes.
+
+The demo stage is ``mixgail demo``'s (mixgail/experiments/demo.py, its draw 0): seeds and a
+block of evaluation episodes that neither a dev run (every choice of a default) nor a test run
+(the protocol's judgement, docs/results/protocol.md) uses, so the main job shows fresh runs
+rather than the runs that chose its settings, without spending the protocol's test draws.
+``--stage`` (``mixgail experiment``) names :data:`STAGES`; the demo stage is not one of them.
 """
 
 from __future__ import annotations
@@ -45,6 +51,9 @@ from mixgail.errors import MixgailError
 from mixgail.evaluation import EVAL_SEED
 
 STAGES = ("dev", "test")
+"""The stages of ``mixgail experiment --stage``."""
+DEMO_STAGE = "demo"
+"""The stage of ``mixgail demo``'s runs (the module docstring)."""
 STAGE_FILE = "stage.json"
 """In an experiment directory: its stage, draw, seeds and (test) protocol."""
 DRAW_FILE = "draw.json"
@@ -54,8 +63,8 @@ MAX_DRAWS = 5
 MAX_TRAIN_SEEDS = 500
 """Training seeds per draw (see the module docstring)."""
 _DRAW_STRIDE = 10_000
-_STAGE_BASE = {"dev": 0, "test": 100_000}
-_EVAL_SEED = {"dev": EVAL_SEED, "test": 2 * EVAL_SEED}
+_STAGE_BASE = {"dev": 0, "test": 100_000, DEMO_STAGE: 200_000}
+_EVAL_SEED = {"dev": EVAL_SEED, "test": 2 * EVAL_SEED, DEMO_STAGE: 3 * EVAL_SEED}
 
 
 @dataclass(frozen=True)
@@ -66,7 +75,7 @@ class Draw:
     index: int = 0
 
     def __post_init__(self) -> None:
-        if self.stage not in STAGES:
+        if self.stage not in _STAGE_BASE:
             raise MixgailError(f"--stage must be one of {', '.join(STAGES)}, got {self.stage!r}")
         if not isinstance(self.index, int) or isinstance(self.index, bool) or not 0 <= self.index < MAX_DRAWS:
             raise MixgailError(f"--draw must be an int in 0..{MAX_DRAWS - 1}, got {self.index!r}")
@@ -139,6 +148,8 @@ class Draw:
 
 DEV = Draw()
 """Dev draw 0: every experiment made before stages existed."""
+DEMO = Draw(DEMO_STAGE, 0)
+"""The draw of ``mixgail demo``: data, training seeds and evaluation episodes no selection used."""
 
 
 def stage_of_eval_seed(first_seed: int) -> str:
