@@ -488,3 +488,130 @@ def test_cli_render_torcs(tmp_path, capsys):
     assert line.startswith(f"wrote {tmp_path / 't.gif'} (6 frames): mixgail/Torcs-v0, 50 steps") and "curvature" not in line
     with Image.open(tmp_path / "t.gif") as im:
         assert im.n_frames == 6
+
+
+# ------------------------------------------------------------------ per-step parsing (issue 32)
+def _reference_info(reply: bytes, raw_names, collisions, failed, length):
+    """The info dict and reward as TorcsWorker built them before the one-unpack builder:
+    numpy views of the reply, ``tolist()``, one entry at a time."""
+    from mixgail.envs.torcs.worker import CURVATURE_KEY, INFO_RAW
+
+    kind, end, events, steps = P.REPLY_HEADER.unpack_from(reply)
+    raw_arr = np.frombuffer(reply, np.float64, len(raw_names), P.RAW_OFFSET).copy()
+    if failed:
+        end, events = P.END_FAILURE, 0
+        raw_arr[raw_names.index("reward")] = 0.0
+    raw = raw_arr.tolist()
+    idx = {n: i for i, n in enumerate(raw_names)}
+    info = {name: raw[idx[name]] for name in INFO_RAW}
+    dist = raw[idx["distance_raced"]]
+    info["distance_raced"] = dist
+    info["progress"] = dist / length
+    info["lap"] = int(max(dist, 0.0) // length)
+    info["speed_kmh"] = raw[idx["speed_x"]] * 3.6
+    info["gear"] = int(info["gear"])
+    info["seg_id"] = int(info["seg_id"])
+    info["wall_contact"] = bool(events & P.EV_WALL)
+    info["car_contact"] = bool(events & P.EV_CAR)
+    info["offtrack"] = bool(events & P.EV_OFFTRACK)
+    info["collision"] = end in (P.END_WALL, P.END_OFFTRACK)
+    info["collisions"] = collisions
+    info["end"] = int(end)
+    info["torcs_failure"] = failed
+    curv = [i for n, i in idx.items() if n.startswith("curv_")]
+    info[CURVATURE_KEY] = raw_arr[min(curv):max(curv) + 1].copy()
+    return info, float(raw_arr[idx["reward"]])
+
+
+def _assert_same_info(got, want):
+    assert list(got) == list(want)  # same keys in the same order
+    for key, value in want.items():
+        if isinstance(value, np.ndarray):
+            assert got[key].dtype == value.dtype and np.array_equal(got[key], value), key
+        else:
+            same = got[key] == value or (value != value and got[key] != got[key])  # NaN == NaN
+            assert type(got[key]) is type(value) and same, key
+
+
+def test_info_builder_equals_the_per_entry_reference_on_the_same_bytes():
+    from mixgail.envs.torcs.worker import INFO_RAW, info_builder
+
+    rng = np.random.default_rng(0)
+    # the bridge's names, shuffled, with extra values the info does not use
+    names = list(INFO_RAW) + ["reward", "torcs_laps", "steer_applied"] + [f"curv_{d:03d}" for d in range(0, 200, 10)]
+    order = rng.permutation(len(names) - 20).tolist() + list(range(len(names) - 20, len(names)))
+    names = tuple(names[i] for i in order)
+    build = info_builder(names)
+    length = 2587.5
+    for k in range(50):
+        raw = rng.normal(0, 500, len(names))
+        raw[names.index("gear")] = rng.integers(-1, 7)
+        raw[names.index("seg_id")] = rng.integers(0, 300)
+        if k < 8:  # the lap count's edges: behind the line, -0.0, 0.0
+            raw[names.index("distance_raced")] = (-3.0, 0.0, -0.0, 1e4)[k % 4]
+        end, events = int(rng.integers(0, 9)), int(rng.integers(0, 16))
+        reply = P.REPLY_HEADER.pack(P.KIND_STEP, end, events, k) + rng.random(30).astype("<f4").tobytes() \
+            + raw.astype("<f8").tobytes()
+        curv = [i for i, n in enumerate(names) if n.startswith("curv_")]
+        curvature = np.frombuffer(reply, np.float64, len(names), P.RAW_OFFSET)[min(curv):max(curv) + 1].copy()
+        info, reward = build(reply, events, end, k % 3, False, length, curvature)
+        want_info, want_reward = _reference_info(reply, names, k % 3, False, length)
+        _assert_same_info(info, want_info)
+        assert type(reward) is float and reward == want_reward
+
+
+@needs_torcs
+def test_step_outputs_equal_the_reference_parsing_of_each_reply():
+    """Obs, reward, termination and info of env.step against the old per-field parsing of the
+    bytes the robot sent, over a fixed action sequence with episode ends."""
+    from mixgail.envs.torcs.env import TERMINAL_ENDS, TRUNCATING_ENDS
+
+    env = gym.make(ID)
+    w = env.unwrapped.worker
+    rng = np.random.default_rng(5)
+    actions = [np.array([0.0, 0.5, 0.0], np.float32)] * 150 + list(rng.uniform([-1, 0, 0], [1, 1, 1], (250, 3))) \
+        + [[0.3, 1.0, 0.0]] * 100 + [(-0.2, 2.0, -1.0)] * 50
+    ends = 0
+    try:
+        env.reset(seed=2)
+        for a in actions:
+            obs, reward, te, tr, info = env.step(a)
+            reply = bytes(w.process.last_reply())
+            want_info, want_reward = _reference_info(reply, w.hello.raw_names, w.collisions, False, w.hello.length)
+            _assert_same_info(info, want_info)
+            assert type(reward) is float and reward == want_reward
+            want_obs = np.frombuffer(reply, np.float32, P.OBS_DIM, P.OBS_OFFSET)
+            assert obs.dtype == np.float32 and np.array_equal(obs, want_obs)
+            assert obs.base is None or not np.shares_memory(obs, w._obs)  # the caller's own copy
+            end = P.REPLY_HEADER.unpack_from(reply)[1]
+            assert te == (end in TERMINAL_ENDS) and (tr or end not in TRUNCATING_ENDS)
+            if te or tr:
+                ends += 1
+                env.reset()
+    finally:
+        env.close()
+    assert ends >= 1
+
+
+def test_check_action_fast_path_equals_the_general_one():
+    from mixgail.envs.torcs.env import check_action
+
+    for a in ([0.1, 0.7, 0.0], (0.25, 2.0, -1.0), np.array([0.1, 0.7, 0.3], np.float32),
+              np.array([0.1, 0.7, 0.3]), np.array([1e300, -1e300, 0.0]), np.array([1, 0, 0], np.int64)):
+        got = check_action(a)
+        want = tuple(np.asarray(a, dtype=np.float64).tolist())
+        assert got == want and all(type(v) is float for v in got)
+    for bad in (np.array([np.nan, 0, 0], np.float32), np.array([0, np.inf, 0]),
+                np.array([0.0, 0.0, -np.inf], np.float32)):
+        with pytest.raises(ValueError, match="NaN"):
+            check_action(bad)
+    with pytest.raises(ValueError, match="shape"):
+        check_action(np.zeros(4, np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        check_action(np.zeros((1, 3), np.float32))
+
+
+def test_step_command_bytes_are_unchanged():
+    cmd = bytearray(P.pack_step(0.0, 0.0, 0.0))
+    P.STEP_ACTION.pack_into(cmd, P.STEP_ACTION_OFFSET, 0.25, 0.5, 1.0)
+    assert bytes(cmd) == P.pack_step(0.25, 0.5, 1.0)

@@ -52,12 +52,21 @@ def make_config(config: dict[str, Any], owner: type | None = None) -> tuple[Torc
     return cfg, category
 
 
+_FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+_isfinite = math.isfinite
+
+
 def check_action(action: Any) -> tuple[float, float, float]:
     """``(steer, throttle, brake)`` from a (3,) action.
 
     Raises:
         ValueError: wrong shape, non-numeric, NaN or inf (never clipped away silently).
     """
+    if type(action) is np.ndarray and action.shape == (3,) and action.dtype in _FLOAT_DTYPES:
+        # The policies' case, without the float64 array: float32 -> Python float is exact.
+        steer, throttle, brake = action.tolist()
+        if _isfinite(steer) and _isfinite(throttle) and _isfinite(brake):
+            return steer, throttle, brake
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
@@ -225,18 +234,20 @@ class TorcsEnv(gym.Env):
         if not self._started:
             raise RuntimeError("Torcs-v0: call reset() before step()")
         steer, throttle, brake = check_action(action)
-        r = self.worker.step(steer, throttle, brake)
+        worker = self.worker
+        r = worker.step(steer, throttle, brake)
         self._steps += 1
-        terminated = r.end in TERMINAL_ENDS
-        truncated = r.end in TRUNCATING_ENDS or (
+        end = r.end
+        terminated = end in TERMINAL_ENDS
+        truncated = end in TRUNCATING_ENDS or (
             not terminated and self.max_episode_steps is not None
             and self._steps >= self.max_episode_steps)
         if r.failed:
             self._started = False  # the process is gone: only reset() goes on
-        info = self.worker.info()
+        info, reward = worker.info_and_reward()
         if self._view is not None:
             self._view.step(info)
-        return r.obs.copy(), self.worker.reward, terminated, truncated, info
+        return r.obs.copy(), reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: the top view (:mod:`mixgail.envs.torcs.render`) after the last reset or

@@ -30,6 +30,10 @@ COMMAND = struct.Struct("<ii7d")
 """op, pad, steer, throttle, brake, start_distance (m, NaN: the grid), start_lateral (m, +
 left), start_heading (rad, + left), start_offset (m added to the start distance)."""
 assert COMMAND.size == 64
+STEP_ACTION = struct.Struct("<3d")
+"""steer, throttle, brake of a STEP, written into a packed COMMAND at
+:data:`STEP_ACTION_OFFSET` (the rest of a STEP is constant)."""
+STEP_ACTION_OFFSET = 8
 
 REPLY_HEADER = struct.Struct("<4i")
 """kind, end, events, steps."""

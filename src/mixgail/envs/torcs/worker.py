@@ -10,6 +10,7 @@ the TORCS processes then simulate in parallel.
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,50 @@ INFO_RAW = (
 """Raw SI values of the robot copied into ``info`` under the same names (m, rad, m/s, s, ...)."""
 CURVATURE_KEY = "curvature_ahead"
 """``info`` key of the (20,) signed track curvature (1/m, + left) every 10 m ahead."""
+
+
+def info_builder(raw_names: tuple[str, ...]) -> Any:
+    """``build(reply, events, end, collisions, failed, length, curvature) -> (info, reward)``:
+    the single env's info dict and the true reward of a reply (the bytes, laid out for the
+    hello's ``raw_names``), given its event bits and end, the episode's wall contacts, whether
+    the process was lost, the track length and the curvature array.
+
+    Compiled once per hello: one ``struct`` unpack of just the raw values used (Python floats,
+    as ``tolist()`` gives), a copy of a dict that already has every key (no resizing while
+    it fills; a 35-entry dict display or ``dict(zip(...))`` costs twice as much) and one store
+    per entry. The info dict was most of the env's per-step Python work (docs/torcs.md,
+    Benchmarks). Keys, order and values as in :class:`~mixgail.envs.torcs.env.TorcsEnv`'s Info
+    section."""
+    index = {n: i for i, n in enumerate(raw_names)}
+    wanted = sorted({index[n] for n in INFO_RAW} | {index["reward"]})
+    local = {i: f"v{i}" for i in wanted}
+    fmt = "<" + "".join("d" if i in local else "8x" for i in range(max(wanted) + 1))
+    ints = {"gear", "seg_id"}  # sent as float64, given as int
+    items = [(name, f"int({local[index[name]]})" if name in ints else local[index[name]])
+             for name in INFO_RAW]
+    dist = local[index["distance_raced"]]
+    items += [
+        ("progress", f"{dist} / length"),
+        ("lap", f"int(max({dist}, 0.0) // length)"),
+        ("speed_kmh", f"{local[index['speed_x']]} * 3.6"),
+        ("wall_contact", f"(events & {P.EV_WALL}) != 0"),
+        ("car_contact", f"(events & {P.EV_CAR}) != 0"),
+        ("offtrack", f"(events & {P.EV_OFFTRACK}) != 0"),
+        ("collision", f"end == {P.END_WALL} or end == {P.END_OFFTRACK}"),
+        ("collisions", "collisions"),
+        ("end", "end"),
+        ("torcs_failure", "failed"),
+        (CURVATURE_KEY, "curvature"),
+    ]
+    source = ("def build(reply, events, end, collisions, failed, length, curvature):\n"
+              f"    {', '.join(local[i] for i in wanted)}, = unpack_from(reply, {P.RAW_OFFSET})\n"
+              "    info = template.copy()\n"
+              + "".join(f"    info[{key!r}] = {value}\n" for key, value in items)
+              + f"    return info, {local[index['reward']]}\n")
+    namespace: dict[str, Any] = {"unpack_from": struct.Struct(fmt).unpack_from,
+                                 "template": dict.fromkeys(key for key, _ in items)}
+    exec(compile(source, "<mixgail.envs.torcs.worker.info_builder>", "exec"), namespace)
+    return namespace["build"]
 
 
 class StepResult:
@@ -78,10 +123,11 @@ class TorcsWorker:
         self.collisions = 0
         """Wall contacts in the current episode."""
         self._needs_launch = True
-        self._obs = np.zeros(P.OBS_DIM, dtype=np.float32)
-        self._raw = np.zeros(0)
-        self.result = StepResult(self._obs, self._raw)
+        self._set_buffer(0)
         self._idx: dict[str, int] = {}
+        self._length = 1.0
+        self._cmd = bytearray(P.pack_step(0.0, 0.0, 0.0))
+        """The STEP command, its action rewritten in place by :meth:`send_step`."""
 
     # ------------------------------------------------------------------ launch
     def spawn(self) -> None:
@@ -107,18 +153,28 @@ class TorcsWorker:
         assert error is not None
         raise error
 
+    def _set_buffer(self, num_raw: int) -> None:
+        """A zeroed reply buffer with ``num_raw`` raw values; ``_obs`` and ``_raw`` are views
+        of it, so that :meth:`recv` parses a reply with one copy of its bytes."""
+        self._buf = bytearray(P.RAW_OFFSET + 8 * num_raw)
+        self._obs = np.frombuffer(self._buf, np.float32, P.OBS_DIM, P.OBS_OFFSET)
+        self._raw = np.frombuffer(self._buf, np.float64, num_raw, P.RAW_OFFSET)
+        self.result = StepResult(self._obs, self._raw)
+
     def _set_hello(self, hello: P.Hello) -> None:
         if self.hello is None or hello.raw_names != self.hello.raw_names:
-            self._raw = np.zeros(len(hello.raw_names))
-            self.result = StepResult(self._obs, self._raw)
+            self._set_buffer(len(hello.raw_names))
             self._idx = {n: i for i, n in enumerate(hello.raw_names)}
             self._info_idx = [(n, self._idx[n]) for n in INFO_RAW]
+            self._build_info = info_builder(hello.raw_names)
             curv = [i for n, i in self._idx.items() if n.startswith("curv_")]
             self._curv = slice(min(curv), max(curv) + 1)
+            self._curv_view = self._raw[self._curv]
             self._i_reward = self._idx["reward"]
             self._i_dist = self._idx["distance_raced"]
             self._i_speed = self._idx["speed_x"]
         self.hello = hello
+        self._length = hello.length
 
     @property
     def needs_launch(self) -> bool:
@@ -140,7 +196,9 @@ class TorcsWorker:
 
     def send_step(self, steer: float, throttle: float, brake: float) -> None:
         """Send one action (the robot clips it to the bounds)."""
-        self.process.send(P.pack_step(steer, throttle, brake))
+        cmd = self._cmd
+        P.STEP_ACTION.pack_into(cmd, P.STEP_ACTION_OFFSET, steer, throttle, brake)
+        self.process.send(cmd)
 
     def recv(self) -> StepResult:
         """Receive and parse one reply into :attr:`result`.
@@ -148,11 +206,10 @@ class TorcsWorker:
         Raises:
             TorcsFailure: the process died or went silent.
         """
-        view = self.process.recv()
+        buf = self._buf
+        buf[:] = self.process.recv()  # one reply_size copy: _obs and _raw are views of buf
         r = self.result
-        r.kind, r.end, r.events, r.steps = P.REPLY_HEADER.unpack_from(view)
-        self._obs[:] = np.frombuffer(view, np.float32, P.OBS_DIM, P.OBS_OFFSET)
-        self._raw[:] = np.frombuffer(view, np.float64, self._raw.shape[0], P.RAW_OFFSET)
+        r.kind, r.end, r.events, r.steps = P.REPLY_HEADER.unpack_from(buf)
         r.failed = False
         if r.events & P.EV_WALL:
             self.collisions += 1
@@ -219,23 +276,11 @@ class TorcsWorker:
 
     def info(self) -> dict[str, Any]:
         """The single env's info dict for the last reply (Python scalars)."""
-        raw = self._raw.tolist()
+        return self.info_and_reward()[0]
+
+    def info_and_reward(self) -> tuple[dict[str, Any], float]:
+        """:meth:`info` and :attr:`reward` of the last reply, from one conversion of the raw
+        values (the env's per-step path)."""
         r = self.result
-        length = self.hello.length if self.hello else 1.0
-        info: dict[str, Any] = {name: raw[i] for name, i in self._info_idx}
-        dist = raw[self._i_dist]
-        info["distance_raced"] = dist
-        info["progress"] = dist / length
-        info["lap"] = int(max(dist, 0.0) // length)
-        info["speed_kmh"] = raw[self._i_speed] * 3.6
-        info["gear"] = int(info["gear"])
-        info["seg_id"] = int(info["seg_id"])
-        info["wall_contact"] = bool(r.events & P.EV_WALL)
-        info["car_contact"] = bool(r.events & P.EV_CAR)
-        info["offtrack"] = bool(r.events & P.EV_OFFTRACK)
-        info["collision"] = r.end in (P.END_WALL, P.END_OFFTRACK)
-        info["collisions"] = self.collisions
-        info["end"] = int(r.end)
-        info["torcs_failure"] = r.failed
-        info[CURVATURE_KEY] = self._raw[self._curv].copy()
-        return info
+        return self._build_info(self._buf, r.events, r.end, self.collisions, r.failed, self._length,
+                                self._curv_view.copy())
