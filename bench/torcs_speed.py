@@ -20,8 +20,19 @@ Measures (issue 6 targets in brackets):
 * **spawn** [<= 20 ms]: ``torcs-bin`` launch to the first observation.
 * **kill -9** [no torcs-bin after 1 s]: a Python process with a 2-worker vector env is killed
   with SIGKILL; time until both its torcs-bin processes are gone.
+* **per-step gap** [< 5 us, issue 32]: the Python work the env adds to a lockstep step,
+  ``1/rate_env - 1/rate_raw`` in microseconds, and the ratio ``rate_env / rate_raw``, for the
+  unwrapped ``TorcsEnv`` and the ``gymnasium.make`` env. One TORCS process and one controller
+  pinned to CPU 0; the three levels (raw :class:`TorcsWorker`, unwrapped, wrapped) step the same
+  TORCS with the same constant action in alternating blocks (the order rotating each round),
+  every block starting from a seeded reset; resets are not timed; each figure is the median
+  over the rounds, with ``os.getloadavg()`` beside it.
 
     python bench/torcs_speed.py [--steps 20000] [--quick]
+    python bench/torcs_speed.py --gap-only [--gap-rounds 15] [--gap-block 2000]
+
+``--gap-only`` (well under a minute) runs the per-step gap alone and replaces only its entry
+(``per_step_gap``) in the JSON, keeping the other measures of the last full run.
 
 Writes bench/results/torcs_speed.json. Figures taken on a machine shared with other jobs
 are only indicative (the JSON records the load average).
@@ -188,6 +199,105 @@ def plain_make_rates(steps: int, rounds: int = 3) -> dict[str, list[float]]:
     return out
 
 
+CONSTANT_ACTION = (0.0, 0.5, 0.0)
+"""The gap measure's trivial action: straight ahead at half throttle."""
+
+
+def _timed_block(step: Any, reset: Any, steps: int) -> float:
+    """Seconds spent in ``steps`` calls of ``step()`` (True: the episode ended), a ``reset()``
+    before the first and after every end (resets not timed)."""
+    clock = time.perf_counter
+    reset(0)
+    total = 0.0
+    t0 = clock()
+    for _ in range(steps):
+        if step():
+            total += clock() - t0
+            reset(None)
+            t0 = clock()
+    return total + clock() - t0
+
+
+def per_step_gap(rounds: int = 15, block: int = 2000) -> dict[str, Any]:
+    """The env's per-step Python work over the raw lockstep, interleaved in one process.
+
+    One ``gymnasium.make`` env (TORCS and this thread on CPU 0); the raw level steps its
+    :class:`TorcsWorker` directly. Each round times one block of ``block`` steps of each level
+    (the order rotating), the three on the same TORCS with :data:`CONSTANT_ACTION`.
+    """
+    import gymnasium as gym
+
+    _pin_self(0)
+    env = gym.make("mixgail/Torcs-v0", track=TRACK, cpu=0)
+    unwrapped = env.unwrapped
+    worker = unwrapped.worker
+    action = np.asarray(CONSTANT_ACTION, dtype=np.float32)
+    steer, throttle, brake = CONSTANT_ACTION
+
+    def raw_step() -> bool:
+        return bool(worker.step(steer, throttle, brake).end)
+
+    def raw_reset(seed: int | None) -> None:
+        if seed is not None:
+            raw_reset.rng = np.random.default_rng(seed)
+        worker.reset(raw_reset.rng)
+
+    def env_level(e: Any) -> tuple[Any, Any]:
+        def step() -> bool:
+            _, _, terminated, truncated, _ = e.step(action)
+            return terminated or truncated
+
+        def reset(seed: int | None) -> None:
+            e.reset(seed=seed)
+        return step, reset
+
+    levels = {"raw": (raw_step, raw_reset), "env_unwrapped": env_level(unwrapped),
+              "env_wrapped": env_level(env)}
+    names = list(levels)
+    per_step: dict[str, list[float]] = {n: [] for n in names}
+    loads = []
+    load0 = os.getloadavg()
+    try:
+        for name in names:  # warm-up: one short block each
+            _timed_block(*levels[name], 300)
+        for k in range(rounds):
+            order = names[k % 3:] + names[:k % 3]
+            for name in order:
+                per_step[name].append(_timed_block(*levels[name], block) / block)
+            loads.append(os.getloadavg())
+    finally:
+        env.close()
+    load1 = os.getloadavg()
+    med = {n: float(np.median(v)) for n, v in per_step.items()}
+    out: dict[str, Any] = {
+        "rounds": rounds, "block_steps": block, "action": list(CONSTANT_ACTION),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                    "loadavg_before": load0, "loadavg_after": load1},
+        "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+        "raw_steps_per_s": 1.0 / med["raw"],
+        "per_round_us": {n: [1e6 * t for t in v] for n, v in per_step.items()},
+        "per_round_loadavg": loads,
+    }
+    for name in ("env_unwrapped", "env_wrapped"):
+        paired = [1e6 * (e - r) for e, r in zip(per_step[name], per_step["raw"])]
+        out[name] = {"steps_per_s": 1.0 / med[name],
+                     "gap_us": 1e6 * (med[name] - med["raw"]),
+                     "gap_us_paired_median": float(np.median(paired)),
+                     "ratio": med["raw"] / med[name]}
+    return out
+
+
+def _print_gap(gap: dict[str, Any]) -> None:
+    l0, l1 = gap["machine"]["loadavg_before"], gap["machine"]["loadavg_after"]
+    load = f"load {l0[0]:.2f} -> {l1[0]:.2f}"
+    print(f"per-step gap, raw lockstep:       {gap['raw_steps_per_s']:10,.0f} steps/s  ({load})")
+    for name, label in (("env_unwrapped", "TorcsEnv unwrapped"), ("env_wrapped", "gymnasium.make env")):
+        g = gap[name]
+        print(f"per-step gap, {label + ':':<19} {g['steps_per_s']:10,.0f} steps/s = {g['ratio']:.2f}x, "
+              f"gap {g['gap_us']:5.1f} us (paired median {g['gap_us_paired_median']:.1f} us)  "
+              f"[target < 5 us]  ({load})")
+
+
 def vector_rate(steps: int, num_envs: int = 2, spin_us: float = 100.0) -> float:
     """Env steps/s of ``TorcsVectorEnv(num_envs)``: one Python controller (unpinned, batched
     actions), the TORCS processes pinned round-robin to the CPUs, robots spinning
@@ -284,9 +394,26 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
+    ap.add_argument("--gap-only", action="store_true",
+                    help="run only the per-step gap and update its entry in the JSON")
+    ap.add_argument("--gap-rounds", type=int, default=15)
+    ap.add_argument("--gap-block", type=int, default=2000)
     args = ap.parse_args()
+    out = Path(__file__).parent / "results" / "torcs_speed.json"
+    if args.gap_only:
+        gap = per_step_gap(args.gap_rounds, args.gap_block)
+        _print_gap(gap)
+        result = json.loads(out.read_text()) if out.exists() else {"track": TRACK}
+        result["per_step_gap"] = gap
+        result.setdefault("targets", {})["per_step_gap_us"] = 5
+        out.parent.mkdir(exist_ok=True)
+        out.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {out} (per_step_gap only)")
+        return
     steps = 3000 if args.quick else args.steps
     load0 = os.getloadavg()
+    gap = per_step_gap(5 if args.quick else args.gap_rounds, args.gap_block)
+    _print_gap(gap)
     one = lockstep_rate(steps)["steps_per_s"]
     print(f"one instance, raw lockstep:       {one:10,.0f} steps/s  [target >= 30,000]")
     plain = plain_make_rates(steps // 2, rounds=1 if args.quick else 3)
@@ -333,10 +460,10 @@ def main() -> None:
         "spawn_ms_median": 1e3 * float(np.median(spawns)),
         "spawn_ms_min": 1e3 * float(min(spawns)),
         "kill9_cleanup_ms": 1e3 * gone,
+        "per_step_gap": gap,
         "targets": {"one_instance_steps_per_s": 30000, "plain_make_steps_per_s": 25000, "two_instance_speedup": 1.8,
-                    "reset_ms_median": 5, "spawn_ms": 20, "kill9_cleanup_ms": 1000},
+                    "reset_ms_median": 5, "spawn_ms": 20, "kill9_cleanup_ms": 1000, "per_step_gap_us": 5},
     }
-    out = Path(__file__).parent / "results" / "torcs_speed.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")
