@@ -181,3 +181,15 @@ def test_the_shipped_sources_are_policies_of_their_env_made_on_the_demo_draw(env
     for name in [Path(record["checkpoint"]).name] + [f for f in made["files"] if f.startswith("expert_ppo/")]:
         Policy.load(folder / name, env_id=env)  # weights only, a policy of this env
 
+
+
+def test_the_published_demo_is_a_fresh_run_of_the_demo_stage() -> None:
+    from mixgail.experiments.stage import DEMO
+
+    runs, _ = find_runs(ROOT / "docs" / "results" / "demo")
+    main_runs = [r for r in runs if r.env == DEFAULT_ENV]
+    assert main_runs and {r.eval_seeds[0] for r in main_runs} == {DEMO.eval_seed}
+    size = DEMOS[DEFAULT_ENV].default
+    assert {r.seed for r in main_runs} == set(DEMO.train_seeds(size.seeds))
+    stage = json.loads((ROOT / "docs" / "results" / "demo" / "stage.json").read_text())
+    assert (stage["stage"], stage["draw"]) == (DEMO.stage, DEMO.index)
