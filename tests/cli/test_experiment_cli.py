@@ -118,3 +118,11 @@ def test_env_kwargs_reach_the_preset_and_bad_ones_are_refused(tmp_path, capsys) 
     out = tmp_path / "x"
     assert main(["experiment", "table1", "--env", "RCCar-v0", "--out", str(out), "--env-kwargs", "bogus=1"]) == 1
     assert "bogus" in capsys.readouterr().err and not out.exists()
+
+
+def test_the_demo_stage_is_the_demos_own(tmp_path, capsys) -> None:
+    from mixgail.cli import main
+
+    out = tmp_path / "x"
+    assert main(["experiment", "matrix", "--stage", "demo", "--out", str(out)]) == 1
+    assert "--stage must be one of dev, test, got 'demo'" in capsys.readouterr().err and not out.exists()

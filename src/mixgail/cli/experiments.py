@@ -141,6 +141,10 @@ def experiment(
 
     _check_sweep_options(seeds, steps, backend, pairs)
     check_output(out, "directory")  # reused, but never a file or a path under one
+    from mixgail.experiments.stage import STAGES
+
+    if stage not in STAGES:  # the demo's stage is mixgail demo's own (stage.py, DEMO)
+        raise MixgailError(f"--stage must be one of {', '.join(STAGES)}, got {stage!r}")
     chosen_draw = Draw(stage, draw)
     chosen_draw.train_seeds(seeds)  # the seed count fits the draw's block
     if stage == "test" and protocol is None:

@@ -218,7 +218,7 @@ def run_experiment(
     out.mkdir(parents=True, exist_ok=True)
     claim_stage(out, draw, protocol)
     record_searches(preset, seeds, out, overrides or {})
-    log(preset.title if draw == DEV else f"{preset.title} ({draw.name})")
+    log(preset.title if draw == DEV or draw.name in preset.title else f"{preset.title} ({draw.name})")
     data = prepare_data(preset, out, log, progress=show_progress, draw=draw)
     specs = make_specs(preset, seeds, out, data, overrides, draw)
     n = len(preset.methods)
