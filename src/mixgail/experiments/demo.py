@@ -118,13 +118,13 @@ DEMOS = {
 DEFAULT_ENV = "mixgail/Racing-v0"
 """The env of ``mixgail demo`` (the main job: a built-in simulator)."""
 
-MEASURED_S = {"default": 2681, "quick": 104}
+MEASURED_S = {"default": 2681, "quick": 25}
 """Wall time of ``mixgail demo`` and ``mixgail demo --quick`` on the project's 2-core machine;
 the README and ``mixgail demo --help`` state the same figures (tests/experiments/test_demo.py).
 The default's is the published demo-stage run's (docs/results/demo), beside an experiment sweep
 under ``nice -n 10``; on a quiet machine the same size took 597 s."""
 
-MEASURED_LOAD = "load average 3.2-6.8 beside an experiment sweep, not a quiet machine (597 s when quiet); --quick 4.3-5.3"
+MEASURED_LOAD = "load average 3.2-6.8 beside an experiment sweep, not a quiet machine (597 s when quiet); --quick: load 1.6-2.2, from a fresh clone"
 """The load the ``MEASURED_S`` figures were measured under (stated with them)."""
 
 
