@@ -38,6 +38,15 @@ def test_twins_are_the_same_config_but_for_the_label(tmp_path) -> None:
     assert train == [a, b_here] and copies == []  # a started twin resumes itself
 
 
+def _twinned_preset():
+    """The matrix at tiny sizes with GAIL twice, under two labels, and MixGAIL once."""
+    base = make_preset("matrix", ENV, steps=256, pairs=64)
+    gail = next(m for m in base.methods if m.algo == "gail")
+    mix = next(m for m in base.methods if m.algo == "mixgail")
+    twin = MethodSpec("GAIL (again)", "gail", gail.expert_pairs, overrides=dict(gail.overrides))
+    return dataclasses.replace(base, methods=(gail, twin, mix))
+
+
 @pytest.fixture(scope="module")
 def twinned(tmp_path_factory):
     """A preset with GAIL twice under two labels and MixGAIL once, at tiny sizes."""
@@ -45,11 +54,7 @@ def twinned(tmp_path_factory):
     mp.setitem(presets.NEGATIVE_TRAIN_STEPS, ENV, 2048)
     out = tmp_path_factory.mktemp("twins") / "exp"
     try:
-        base = make_preset("matrix", ENV, steps=256, pairs=64)
-        gail = next(m for m in base.methods if m.algo == "gail")
-        mix = next(m for m in base.methods if m.algo == "mixgail")
-        twin = MethodSpec("GAIL (again)", "gail", gail.expert_pairs, overrides=dict(gail.overrides))
-        preset = dataclasses.replace(base, methods=(gail, twin, mix))
+        preset = _twinned_preset()
         lines: list[str] = []
         _, results = run_experiment(preset, 1, out, overrides=TINY, workers=2, show_progress=False, log=lines.append)
         return out, results, lines
@@ -80,11 +85,7 @@ def test_a_rerun_skips_the_copy_as_a_finished_run(twinned) -> None:
     mp = pytest.MonkeyPatch()
     mp.setitem(presets.NEGATIVE_TRAIN_STEPS, ENV, 2048)
     try:
-        base = make_preset("matrix", ENV, steps=256, pairs=64)
-        gail = next(m for m in base.methods if m.algo == "gail")
-        mix = next(m for m in base.methods if m.algo == "mixgail")
-        twin = MethodSpec("GAIL (again)", "gail", gail.expert_pairs, overrides=dict(gail.overrides))
-        preset = dataclasses.replace(base, methods=(gail, twin, mix))
+        preset = _twinned_preset()
         _, results = run_experiment(preset, 1, out, overrides=TINY, workers=2, show_progress=False, log=lambda _: None)
     finally:
         mp.undo()

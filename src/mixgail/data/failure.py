@@ -88,6 +88,13 @@ class FailureRule:
         flags = [info[key][index] for key in CRASH_INFO_KEYS if key in info and np.isfinite(info[key][index])]
         if flags:
             return any(value > 0 for value in flags)
+        return self.failed_without_flag(terminated, episode_return)
+
+    def failed_without_flag(self, terminated: bool, episode_return: float) -> bool:
+        """Rules 4 and 5 alone: for an episode whose env reported no crash flag (e.g. an
+        evaluation's summary, which keeps only lengths and returns)."""
+        if not terminated:
+            return False
         if self.terminations_fail or self.reference_return is None:
             return True
         return episode_return < self.reference_return

@@ -141,15 +141,11 @@ def _policy_choice(env: str, choice: str, option: str, named: tuple[str, ...]) -
 
 
 def _source_record(source: str) -> dict:
+    from mixgail.experiments.publish import sha256_file
+
     if source in ("scripted", "ppo"):
         return {"source": source}
-    return {"source": "checkpoint", "policy": source, "sha256": _sha256(Path(source))}
-
-
-def _sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    return {"source": "checkpoint", "policy": source, "sha256": sha256_file(Path(source))}
 
 
 def _recorded_source(data_dir: Path, env: str) -> dict | None:
@@ -353,11 +349,10 @@ def _failure_rate(env: str, result: dict, rule: FailureRule | None = None) -> fl
             return float(result[key])
     if "collisions_mean" in result:  # a count per episode (Racing-v0)
         return float(np.mean(np.asarray(result.get("collisions", [result["collisions_mean"]])) > 0))
-    ended_early = np.asarray(result["lengths"]) < _episode_limit(env)
     rule = rule or FailureRule.for_env(env)
-    if rule.terminations_fail or rule.reference_return is None:
-        return float(np.mean(ended_early))
-    return float(np.mean(ended_early & (np.asarray(result["returns"]) < rule.reference_return)))
+    ended_early = np.asarray(result["lengths"]) < _episode_limit(env)
+    return float(np.mean([rule.failed_without_flag(bool(t), float(r))
+                          for t, r in zip(ended_early, result["returns"], strict=True)]))
 
 
 def negative_dataset(env: str, pairs: int, data_dir: Path, train_steps: int, seed: int = 3000,

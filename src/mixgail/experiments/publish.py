@@ -209,8 +209,8 @@ def _read_run(run_dir: Path, dest: Path) -> _Run:
         if not isinstance(twin, dict):
             raise MixgailError(f"{files / TWIN_FILE}: not a twin note (a JSON object); nothing written")
         # The run it copies sits beside it in the same experiment (<method>/seed_<k>).
-        twin["run"] = (Path("..") / ".." / Path(str(twin.get("run", ""))).parent.name
-                       / Path(str(twin.get("run", ""))).name).as_posix()
+        copied = Path(str(twin.get("run", "")))
+        twin["run"] = (Path("..") / ".." / copied.parent.name / copied.name).as_posix()
     return _Run(files, dest, config, progress, twin)
 
 

@@ -97,14 +97,13 @@ def split_twins(specs: Sequence[RunSpec]) -> tuple[list[RunSpec], list[tuple[Run
     """(the specs to train, [(source, twin)] to copy after training): a twin already started or
     finished in its own directory trains (or is skipped) as any run; the rest are copied."""
     twins = find_twins(specs)
-    by_dir = {s.run_dir: s for s in specs}
     train, copies = [], []
     for spec in specs:
         source = twins.get(spec.run_dir)
         if source is None or started(spec.run_dir):
             train.append(spec)
         else:
-            copies.append((source, by_dir[spec.run_dir]))
+            copies.append((source, spec))
     return train, copies
 
 
