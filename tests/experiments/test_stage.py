@@ -309,3 +309,18 @@ def test_a_test_draw_chooses_its_ppo_expert_on_its_own_episodes(tmp_path, monkey
     assert (expert["seed"], expert["eval_seed"]) == (111_000, 115_000)  # not the test block from 2,000,000
     reference = load_demonstrations(tmp_path / "data" / "expert_64").score_reference
     assert reference.eval_seeds[0] == 2_000_000  # the score scale is the test block's
+
+
+def test_a_nested_experiment_with_its_own_stage_is_not_the_parents(tmp_path) -> None:
+    # `mixgail demo --quick` writes runs/demo/quick (its own stage.json); `mixgail demo` then
+    # claims runs/demo itself for the demo stage, and the quick runs are not counted as dev runs.
+    quick = tmp_path / "demo" / "quick"
+    claim_stage(quick, DEMO)
+    (quick / "gail" / "seed_0").mkdir(parents=True)
+    (quick / "gail" / "seed_0" / "config.json").write_text("{}")
+    check_stage(tmp_path / "demo", DEMO)
+    unrecorded = tmp_path / "old" / "runs"
+    (unrecorded / "gail" / "seed_0").mkdir(parents=True)
+    (unrecorded / "gail" / "seed_0" / "config.json").write_text("{}")
+    with pytest.raises(MixgailError, match="holds dev draw 0's runs or data"):
+        check_stage(tmp_path / "old", DEMO)  # a published runs/ folder without a record is dev draw 0's

@@ -181,7 +181,12 @@ def stage_record(directory: Path) -> dict[str, Any] | None:
 
 
 def _holds_runs(directory: Path) -> bool:
-    return any(directory.glob("*/seed_*/config.json")) or any(directory.glob("*/*/seed_*/config.json"))
+    """Runs at ``<method>/seed_*`` or ``<folder>/<method>/seed_*`` (a published ``runs/``), not
+    counting a nested experiment that records its own stage (the demo's ``quick/`` under
+    ``runs/demo``: its runs are its own, and its stage.json says whose)."""
+    if any(directory.glob("*/seed_*/config.json")):
+        return True
+    return any(not (config.parents[2] / STAGE_FILE).exists() for config in directory.glob("*/*/seed_*/config.json"))
 
 
 def check_stage(out: Path, draw: Draw, protocol: dict[str, Any] | None = None) -> None:
