@@ -108,7 +108,7 @@ def env_kwargs_of(envs: list[str], items: list[str]) -> dict[str, dict]:
 
 @app.command()
 def experiment(
-    preset: str = typer.Argument(..., help="table1 | table2 | table3 (the paper's tables) | matrix (GAIL vs MixGAIL with the defaults vs with the paper's settings) | verdict (the test stage's five columns, with --tuned) | when (MixGAIL (tuned) on late, middle, early and crash-window negatives vs GAIL (tuned), with --tuned; docs/results/when_protocol.md)."),
+    preset: str = typer.Argument(..., help="table1 | table2 | table3 (the paper's tables) | matrix (GAIL vs MixGAIL with the defaults vs with the paper's settings) | verdict (the test stage's five columns, with --tuned) | when (MixGAIL (tuned) on late, middle, early and crash-window negatives vs GAIL (tuned), with --tuned; docs/results/when_protocol.md) | baselines (the benchmark of the field: GAIL, MixGAIL, 2IWIL, IC-GAIL, BC, DWBC, SafeDICE at their defaults on the same data; docs/baselines.md)."),
     env: str = _ENV,
     seeds: int = typer.Option(5, "--seeds", help="Seeds per method."),
     steps: int = _STEPS,
@@ -129,11 +129,20 @@ def experiment(
     env_kwargs: list[str] = typer.Option([], "--env-kwargs", help=_ENV_KWARGS_HELP),
     negative_source: str = typer.Option("late", "--negative-source", help="Which failing checkpoint of the under-trained PPO run makes the negatives: late (the furthest-driving one that still fails in half its episodes) | middle | early (the one that fails soonest) | PATH (a policy checkpoint of this env)."),
     negative_window: int = typer.Option(None, "--negative-window", help="Keep only the last K steps of each failing episode in the negative set (the steps that lead into the crash; default: whole episodes, as the paper)."),
+    baseline: str = typer.Option("", "--baseline", help="The report's baseline, the column every other is compared with (a label of the preset; default: the one a previous report of --out used, else the first GAIL column)."),
+    grad_steps: int = typer.Option(0, "--grad-steps", help="Gradient steps of the offline columns (BC, DWBC, SafeDICE; default: each method's own). --steps is the online columns' env-step budget; an offline column takes no env step to learn."),
     quiet: bool = quiet_option(),
 ) -> None:
-    """Run one of the paper's tables (or the evidence matrix) as a sweep and write its report."""
+    """Run one of the paper's tables (or the evidence matrix, or the baselines benchmark) as a
+    sweep and write its report."""
     from mixgail.envs.make import resolve_env_id
-    from mixgail.experiments.presets import check_tuned_columns, make_preset, select_methods
+    from mixgail.experiments.presets import (
+        check_offline_settings,
+        check_tuned_columns,
+        make_preset,
+        online_part,
+        select_methods,
+    )
     from mixgail.experiments.report import render_markdown
     from mixgail.experiments.runner import run_experiment
     from mixgail.experiments.stage import Draw
@@ -177,6 +186,9 @@ def experiment(
                      negative_window=negative_window)
     if paper and preset in ("matrix", "verdict", "when"):
         raise MixgailError(f"--paper does not apply to the {preset}: it already has a column with the paper's settings")
+    if preset == "baselines" and (paper or tuned is not None):
+        raise MixgailError(f"{'--paper' if paper else '--tuned'} does not apply to the baselines: every column runs "
+                           "at the library's defaults (no method is searched)")
     if tuned is not None:
         from mixgail.experiments.tuning import load_tuned
 
@@ -184,7 +196,12 @@ def experiment(
     if methods:
         chosen = select_methods(chosen, methods.split(","))
     check_tuned_columns(chosen)
-    overrides = parse_settings(settings, chosen)
+    chosen = _offline_budget(chosen, grad_steps, stage)
+    check_offline_settings(chosen, [item.partition("=")[0].strip() for item in settings])
+    overrides = parse_settings(settings, online_part(chosen))
+    labels = [m.label for m in chosen.methods]
+    if baseline and baseline not in labels:
+        raise MixgailError(f"--baseline {baseline!r} is not a column of {preset}; its columns: {', '.join(labels)}")
     planned = None
     if plan is not None:
         plan.check_run(chosen, chosen_draw, seeds)
@@ -198,11 +215,34 @@ def experiment(
     with claim_output(out, "directory"):
         result, runs = run_experiment(chosen, seeds, out, backend=backend, address=address or None,
                                       workers=workers or None, show_progress=not quiet, force=force,
-                                      overrides=overrides, draw=chosen_draw, protocol=planned)  # fmt: skip
+                                      overrides=overrides, draw=chosen_draw, protocol=planned,
+                                      baseline=baseline or None)  # fmt: skip
     typer.echo(render_markdown(result))
     failed = sum(r.status == "failed" for r in runs)
     if failed:
         raise MixgailError(f"{failed} run(s) failed twice; see the messages above (the report covers the rest)")
+
+
+def _offline_budget(chosen, grad_steps: int, stage: str):
+    """``chosen`` with ``--grad-steps`` as its offline columns' budget; refused (one line) below 0,
+    for a preset without offline columns, and on the test stage (its protocol plans env steps
+    only, so an offline column runs at its method's default there)."""
+    from dataclasses import replace
+
+    from mixgail.errors import MixgailError
+    from mixgail.experiments.presets import offline_columns
+
+    if not grad_steps:
+        return chosen
+    if grad_steps < 0:
+        raise MixgailError(f"--grad-steps must be > 0, got {grad_steps}")
+    if not offline_columns(chosen):
+        raise MixgailError("--grad-steps is the offline columns' budget (BC, DWBC, SafeDICE); the preset's columns "
+                           f"are all online ({', '.join(m.label for m in chosen.methods)}): give --steps")
+    if stage == "test":
+        raise MixgailError("--grad-steps does not apply to --stage test: the protocol plans the budgets, and the "
+                           "offline columns run at their methods' defaults")
+    return replace(chosen, grad_steps=grad_steps)
 
 
 @app.command()
@@ -240,6 +280,8 @@ def tune(
     if preset in ("verdict", "when"):
         raise MixgailError(f"the {preset} preset is not tuned itself: its tuned columns take the choices of "
                            "mixgail tune matrix")
+    if preset == "baselines":
+        raise MixgailError("the baselines preset is not tuned: every column runs at the library's defaults")
     from dataclasses import replace
 
     from mixgail.experiments.datasets import resolve_expert_source

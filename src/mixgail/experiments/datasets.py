@@ -17,6 +17,11 @@
 Everything lands in ``DIR/data``; files that exist are reused, so sweeps and reruns share
 them. ``DIR/data/negative_source.json`` records which checkpoint made the negatives and why.
 With ``progress=True`` each collection and PPO run shows a ConsoleProgress on stderr.
+
+- Pools, for the methods that learn from unlabelled data (the baselines preset's 2IWIL,
+  IC-GAIL, DWBC and SafeDICE): an expert set and a negative set of the experiment mixed into one
+  dataset labelled ``unlabelled`` (:func:`pool_dataset`; ``mixgail datasets mix``), so a pool
+  holds the very episodes another column gets with their labels.
 """
 
 from __future__ import annotations
@@ -449,3 +454,25 @@ def describe(path: Path) -> str:
     demos = load_demonstrations(path)
     return (f"{path.name}: {demos.num_pairs:,} pairs, {demos.num_episodes} episodes, "
             f"mean return {demos.mean_return:.3f}, crash rate {demos.crash_rate:.2f}")
+
+
+def pool_path(data_dir: Path, expert_pairs: int, negative_pairs: int) -> Path:
+    """Where an experiment keeps the pool of its ``expert_<e>`` and ``negative_<n>`` sets."""
+    return data_dir / f"pool_{expert_pairs}_{negative_pairs}"
+
+
+def pool_dataset(expert: Path, negative: Path, path: Path, seed: int, log: Log = print) -> Path:
+    """``path``: every episode of the datasets at ``expert`` and ``negative``, in an order
+    shuffled with ``seed``, as one ``unlabelled`` pool whose pairs carry the confidence their
+    ground truth implies (1 expert, 0 negative: what 2IWIL and IC-GAIL draw their labelled
+    fraction from; DWBC and SafeDICE read no confidence) and the expert set's score reference
+    (:func:`mixgail.data.pool.mix_demonstrations`). Made once; an existing pool is reused."""
+    from mixgail.data.pool import mix_demonstrations
+
+    if _missing(path):
+        sets = [load_demonstrations(expert), load_demonstrations(negative)]
+        log(f"mixing {sets[0].num_pairs:,} expert and {sets[1].num_pairs:,} negative pairs into the pool {path.name}")
+        pool = mix_demonstrations(sets, seed=seed, paths=[expert.name, negative.name], confidence="labels")
+        save_demonstrations(pool, path)
+        _check_published(path, log)
+    return path

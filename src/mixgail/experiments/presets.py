@@ -139,6 +139,9 @@ class Preset:
     """The preset whose tuning.json ``--tuned`` takes ("": this preset's own name)."""
     tuned: bool = False
     """Whether ``--tuned`` gave the tuned columns their settings (the verdict needs it)."""
+    grad_steps: int | None = None
+    """The offline columns' budget in gradient steps (``--grad-steps``; None: each method's own
+    default). ``steps`` is the online columns' env-step budget; an offline column takes none."""
 
     def __post_init__(self) -> None:
         if not self.tuned_preset:
@@ -154,7 +157,33 @@ class Preset:
         return method.negatives or self.own_negatives
 
 
-PRESETS = ("table1", "table2", "table3", "matrix", "verdict", "when")
+PRESETS = ("table1", "table2", "table3", "matrix", "verdict", "when", "baselines")
+
+OFFLINE_LABELS = {"bc": "BC", "dwbc": "DWBC", "safedice": "SafeDICE"}
+"""The column label of an offline method (its config.json has no label field, so the report
+names its column by its algo: mixgail/experiments/report.py ``read_run``); a method not listed
+(a plugin) is named by its algo."""
+
+
+def is_offline(algo: str) -> bool:
+    """Whether ``algo`` is an offline method (:data:`~mixgail.trainers.offline_methods.OFFLINE_METHODS`:
+    its budget counts gradient steps and it takes no env step to learn)."""
+    from mixgail.trainers.offline_methods import OFFLINE_METHODS
+
+    return algo in OFFLINE_METHODS
+
+
+def offline_label(algo: str) -> str:
+    """The label of offline method ``algo``'s column (:data:`OFFLINE_LABELS`, else the algo)."""
+    return OFFLINE_LABELS.get(algo, algo)
+
+
+def method_roles(algo: str) -> tuple[str, ...]:
+    """The dataset roles ``algo`` takes (``expert``, ``negative``, ``unlabelled``), online or offline."""
+    from mixgail.trainers.factories import method_spec
+    from mixgail.trainers.offline_methods import OFFLINE_METHODS
+
+    return OFFLINE_METHODS[algo].roles if algo in OFFLINE_METHODS else method_spec(algo).roles
 
 WHEN_WINDOW = 25
 """The "when" preset's crash window in env steps: the last 25 steps of each failure (0.2 s of a
@@ -186,6 +215,10 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
       defaults (every setting the library's default, the eta schedule included) vs MixGAIL with
       the paper's settings (``PAPER_SETTINGS`` and conditional eta decay), Table I's data
       sizes; a "GAIL (paper)" column joins them when GAIL's defaults differ from the paper's.
+    - baselines: the benchmark of the field (docs/baselines.md, "The benchmark"): GAIL, MixGAIL,
+      2IWIL, IC-GAIL, BC, DWBC and SafeDICE, each at the library's defaults, on Table I's data
+      (the pool methods on a pool of MixGAIL's expert and negative episodes,
+      mixgail/experiments/runner.py ``pool_key``).
     - verdict: the test stage's five columns (docs/results/protocol.md): GAIL and MixGAIL with
       the library's defaults, each tuned on the same budget (``--tuned``: a tuning.json of
       ``mixgail tune matrix`` on the dev envs, whose "GAIL" and "MixGAIL" choices the tuned
@@ -261,6 +294,8 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
             MethodSpec("MixGAIL (paper)", "mixgail", e, n, {**decay, **PAPER_SETTINGS}),
         )
         title = "Evidence matrix: GAIL vs MixGAIL (defaults) vs MixGAIL (the paper's settings)"
+    elif name == "baselines":
+        methods, title = _baselines(base)
     else:
         scale = base / PAPER_TORCS_GAIL_PAIRS
         total = _scaled(PAPER_MG_EXPERT + PAPER_MG_NEGATIVE, scale)
@@ -274,6 +309,28 @@ def make_preset(name: str, env: str, steps: int | None = None, env_kwargs: dict[
         title = "Table II: MixGAIL at expert:negative ratios 8:2, 7:3, 5:5 (equal total pairs)"
     return Preset(name=name, title=f"{title} on {env}", env=env, methods=methods, steps=budget,
                   env_kwargs=dict(env_kwargs or {}), tuned_preset="matrix" if name in ("verdict", "when") else "")
+
+
+def _baselines(base: int) -> tuple[tuple[MethodSpec, ...], str]:
+    """The benchmark's columns (docs/baselines.md, "The benchmark"), every one at the library's
+    defaults and never tuned, on Table I's data: GAIL and BC on GAIL's expert set (``base``
+    pairs), MixGAIL on the half-size expert set and the negatives, and the pool methods on a
+    pool of exactly those expert and negative episodes (DWBC with the expert set beside it,
+    SafeDICE with the negatives): no column sees an episode MixGAIL does not, GAIL and BC
+    excepted, which get as many expert pairs as MixGAIL gets pairs (the paper's convention)."""
+    scale = base / PAPER_TORCS_GAIL_PAIRS
+    e, n = _scaled(PAPER_MG_EXPERT, scale), _scaled(PAPER_MG_NEGATIVE, scale)
+    gail_pairs = _scaled(PAPER_TORCS_GAIL_PAIRS, scale)
+    methods = (
+        MethodSpec("GAIL", "gail", gail_pairs, tuned_from=None),
+        MethodSpec("MixGAIL", "mixgail", e, n, tuned_from=None),
+        MethodSpec("2IWIL", "2iwil", e, n, tuned_from=None),
+        MethodSpec("IC-GAIL", "ic-gail", e, n, tuned_from=None),
+        MethodSpec(offline_label("bc"), "bc", gail_pairs, tuned_from=None),
+        MethodSpec(offline_label("dwbc"), "dwbc", e, n, tuned_from=None),
+        MethodSpec(offline_label("safedice"), "safedice", e, n, tuned_from=None),
+    )
+    return methods, "Baselines: GAIL, MixGAIL, 2IWIL, IC-GAIL, BC, DWBC and SafeDICE at their defaults, same data"
 
 
 def check_tuned_columns(preset: Preset) -> None:
@@ -305,3 +362,52 @@ def select_methods(preset: Preset, names: Sequence[str]) -> Preset:
                            f"{', '.join(m.label for m in preset.methods)}")
     chosen = {known[n.lower()].label for n in wanted}
     return replace(preset, methods=tuple(m for m in preset.methods if m.label in chosen))
+
+
+STEP_COUNTS = ("steps", "eval_every")
+"""Settings counted in steps: env steps in an online column, gradient steps in an offline one."""
+
+
+def offline_columns(preset: Preset) -> list[MethodSpec]:
+    """The columns of ``preset`` that run an offline method."""
+    return [m for m in preset.methods if is_offline(m.algo)]
+
+
+def online_part(preset: Preset) -> Preset:
+    """``preset`` with its online columns only (what ``--set`` and ``--grid`` are checked on)."""
+    return replace(preset, methods=tuple(m for m in preset.methods if not is_offline(m.algo)))
+
+
+def check_offline_settings(preset: Preset, keys: Sequence[str]) -> None:
+    """Refuse a ``--set`` key that an offline column of ``preset`` does not read (every env-step
+    setting: it takes no env step to learn), one counted in steps (:data:`STEP_COUNTS`: env steps
+    online, gradient steps offline) or one whose defaults differ among the columns that read it
+    (one value for all would erase the comparison), in one line naming the columns.
+
+    Raises:
+        MixgailError: the key, the columns and what to do instead.
+    """
+    import dataclasses
+
+    from mixgail.trainers.config import AdversarialConfig, UNUSED_FIELDS
+    from mixgail.trainers.offline_methods import OFFLINE_METHODS
+
+    offline = offline_columns(preset)
+    if not offline:
+        return
+    names = ", ".join(m.label for m in offline)
+    for key in keys:
+        lacking = [m.label for m in offline
+                   if key not in {f.name for f in dataclasses.fields(OFFLINE_METHODS[m.algo].config)}]
+        if lacking:
+            raise MixgailError(f"--set {key}: {', '.join(lacking)} (offline, 0 env steps to learn) do not read it; "
+                               "leave them out with --methods, or drop the --set")
+        if key in STEP_COUNTS:
+            raise MixgailError(f"--set {key}: counted in env steps by the online columns and in gradient steps by "
+                               f"{names}; give --steps / --grad-steps, or leave one kind out with --methods")
+        values = {repr(getattr(OFFLINE_METHODS[m.algo].config(), key)) for m in offline}
+        values |= {repr(getattr(AdversarialConfig(**{**m.overrides, "algo": m.algo}), key))
+                   for m in online_part(preset).methods if key not in UNUSED_FIELDS.get(m.algo, ())}
+        if len(values) > 1:
+            raise MixgailError(f"--set {key}: the preset's methods differ in it (their defaults), so one value "
+                               "for all would erase the comparison")

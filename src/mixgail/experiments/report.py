@@ -12,6 +12,13 @@ of improvement over GAIL, the hitting-time comparison, and each seed's best eval
 its last), ``table.csv``, ``curves.png`` (mean and 95% bootstrap CI of the mean),
 ``profile.png`` (performance profiles of the final score) and ``report.json`` (the title, so a
 later ``mixgail report DIR`` keeps it).
+
+An offline method's run (BC, DWBC, SafeDICE: mixgail/trainers/offline.py) takes no env step to
+learn (its progress.csv says ``env_steps = 0``); its curve is over its gradient steps, which the
+report reads from its config (an evaluation before the first step, then every ``eval_every``,
+the last at ``steps``), so the published run, whose progress.csv keeps only the columns the
+report reads, gives the same report. Its hitting times are in gradient steps and are not
+compared with an online column's env steps; its curves go into ``curves_offline.png``.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import numpy as np
 
 from mixgail.checkpoint import atomic_write_text
 from mixgail.errors import MixgailError
+from mixgail.experiments.presets import is_offline, offline_label
 from mixgail.experiments.metrics import (
     HOLD_FLOOR,
     HOLD_OF_BEST,
@@ -62,6 +70,8 @@ nothing: it says that no method learned within the budget (docs/results/protocol
 
 REPORT_META = "report.json"
 """Written next to table.md: the report's title (kept by later ``mixgail report`` calls)."""
+ENV_STEPS, GRADIENT_STEPS = "env steps", "gradient steps"
+"""What a run's steps count: an online run's env steps, an offline run's gradient steps."""
 REUSED_RUN = "reused.json"
 """A published run directory that holds this file instead of config.json and progress.csv is a
 run stored once and reported in several folders (``mixgail publish``,
@@ -91,6 +101,8 @@ class Run:
     laps: np.ndarray | None = None
     """(K,) the evaluation episodes' mean distance driven, in laps (``eval/progress_mean``), or
     None where the env reports no progress."""
+    unit: str = ENV_STEPS
+    """What ``steps`` and ``budget`` count: :data:`ENV_STEPS`, or :data:`GRADIENT_STEPS` (an offline run)."""
 
     @property
     def best(self) -> int:
@@ -174,9 +186,13 @@ def read_run(path: Path) -> Run:
             laps.append(lap)
     if not steps:
         raise MixgailError(f"{files}: progress.csv has no evaluation yet")
+    algo = str(config.get("algo", ""))
+    offline = is_offline(algo) and not any(float(row["env_steps"]) for row in rows)
+    if offline:
+        steps = offline_steps(config, rows, files)
     return Run(
         path=path,
-        label=str(config.get("label") or config.get("algo", "run")),
+        label=str(config.get("label") or (offline_label(algo) if offline else config.get("algo", "run"))),
         algo=str(config.get("algo", "")),
         env=str(config.get("env", "")),
         seed=int(config.get("seed", 0)),
@@ -186,7 +202,25 @@ def read_run(path: Path) -> Run:
         steps=np.asarray(steps),
         scaled=np.asarray(scaled),
         laps=np.asarray(laps) if np.isfinite(laps).any() else None,
+        unit=GRADIENT_STEPS if offline else ENV_STEPS,
     )
+
+
+def offline_steps(config: dict, rows: list[dict[str, str]], files: Path) -> list[float]:
+    """The gradient steps of an offline run's K progress rows (every row is an evaluation): 0,
+    then every ``eval_every``, the last at most ``steps``, from config.json, so that a published
+    progress.csv without the step column gives the same curve; a progress.csv whose step column
+    (``bc_steps`` / ``grad_steps``) says otherwise is refused (one line)."""
+    try:
+        every, budget = int(config["eval_every"]), int(config["steps"])
+    except (KeyError, TypeError, ValueError):
+        raise MixgailError(f"{files}: config.json of an offline run has no eval_every / steps") from None
+    steps = [float(min(k * every, budget)) for k in range(len(rows))]
+    for column in ("bc_steps", "grad_steps"):
+        if column in rows[0] and [float(row[column]) for row in rows] != steps:
+            raise MixgailError(f"{files}: progress.csv's {column} are not the evaluations every {every:,} of "
+                               f"{budget:,} gradient steps that config.json implies")
+    return steps
 
 
 def _scale_text(config: dict) -> str:
@@ -298,10 +332,11 @@ _RATIO_LABEL = re.compile(r"(\d+):(\d+)")
 
 def _column_key(label: str, algo: str) -> tuple:
     """Where a method's column goes: GAIL first, then Table II's expert:negative ratios in the
-    paper's order (the larger expert share first: 8:2, 7:3, 5:5), then the rest by label."""
+    paper's order (the larger expert share first: 8:2, 7:3, 5:5), then the rest by label, the
+    offline methods' columns after the online ones."""
     ratio = _RATIO_LABEL.match(label)
     share = -int(ratio[1]) / (int(ratio[1]) + int(ratio[2])) if ratio and int(ratio[1]) + int(ratio[2]) else 0.0
-    return (algo != "gail", ratio is None, share, label)
+    return (algo != "gail", is_offline(algo), ratio is None, share, label)
 
 
 def _fmt_steps(t: float | None, budget: float) -> str:
@@ -401,10 +436,12 @@ def build_report(root: str | Path, threshold: float = THRESHOLD, baseline: str |
             # bound (the true hitting time is later than the budget), which the text marks.
             censor = lambda m: [min(t, b) for t, b in zip(m.seed_hitting_times, m.seed_budgets)]  # noqa: E731
             ratio, interval = hitting_time_ratio(censor(s), censor(base))
+            units = (by_label[s.label][0].unit, by_label[base.label][0].unit)
             comparisons.append(
                 {
                     "method": s.label,
                     "baseline": base.label,
+                    **({"units": units} if units[0] != units[1] else {}),
                     "ratio": ratio,
                     "interval": interval,
                     "bound": _bound(s.median_hitting_time, base.median_hitting_time),
@@ -437,6 +474,8 @@ def _bound(median: float, baseline_median: float) -> str:
 
 
 def _ratio_text(c: dict) -> str:
+    if "units" in c:
+        return f"n/a ({c['method']} counts {c['units'][0]}, {c['baseline']} {c['units'][1]})"
     if c["bound"] == "n/a":
         return "n/a (neither median is within the budget)"
     r, (lo, hi) = c["ratio"], c["interval"]
@@ -485,6 +524,7 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
         f"Scaled performance = {scaling}; {protocol}. Hitting time (H.T.): first env step at which scaled "
         f"performance reaches {threshold:g}; \"> N\" means never within the budget N.",
         "",
+        *_offline_lines(report),
         *lines,
     ]
     if report.statistics:
@@ -530,6 +570,21 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
     if report.short_runs:
         out += ["", "Runs cut short:", ""] + [f"- {w}" for w in report.short_runs]
     return "\n".join(out) + "\n"
+
+
+def _offline_lines(report: Report) -> list[str]:
+    """Where offline columns are in the table: what their steps count, and each column's budget."""
+    units = {label: runs[0].unit for label, runs in report.runs.items()}
+    offline = [label for label, unit in units.items() if unit == GRADIENT_STEPS]
+    if not offline:
+        return []
+    budgets = " | ".join(f"{m.budget:,.0f} {units[m.label]}" + (", 0 env steps" if units[m.label] == GRADIENT_STEPS else "")
+                         for m in report.summaries)
+    return [f"{', '.join(offline)}: offline, trained on the datasets alone with 0 env steps (the env is played by "
+            "the evaluation only); their steps, hitting times and AUC are over their gradient steps, not comparable "
+            "with the online columns' env steps, and curves.png (over env steps) does not draw them.", "",
+            "| | " + " | ".join(m.label for m in report.summaries) + " |", "|---|" + "---|" * len(report.summaries),
+            f"| Training budget | {budgets} |", ""]
 
 
 def _stability_lines(report: Report, threshold: float) -> list[str]:
@@ -669,8 +724,8 @@ def write_report(root: str | Path, title: str | None = None, threshold: float = 
     heading = f"# {title}\n\n" if title else ""
     atomic_write_text(root / "table.md", heading + render_markdown(report, threshold))
     atomic_write_text(root / "table.csv", render_csv(report))
-    plot_curves(
-        {label: [(r.steps, r.scaled) for r in runs] for label, runs in report.runs.items()},
+    plot_curves(  # over env steps: an offline column's curve (gradient steps) is not drawn on that axis
+        {label: [(r.steps, r.scaled) for r in runs] for label, runs in report.runs.items() if runs[0].unit == ENV_STEPS},
         root / "curves.png", threshold=threshold, title=title,
     )
     plot_profiles({label: [r.final for r in runs] for label, runs in report.runs.items()}, root / "profile.png",

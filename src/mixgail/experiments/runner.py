@@ -4,7 +4,8 @@ Layout of an experiment directory::
 
     DIR/data/expert_<N>, negative_<N>, negative_source.json, undertrained_ppo/
              (a column with its own negatives, the "when" preset's: negative_<N>_<choice>[_w<K>],
-             negative_source_<choice>.json)
+             negative_source_<choice>.json; a column that takes a pool, the baselines preset's:
+             pool_<E>_<N>, the episodes of expert_<E> and negative_<N> mixed)
     DIR/<method>/seed_<k>/   config.json, progress.csv, tb/, checkpoint.pt, policy.pt, done.json
     DIR/table.md, table.csv, curves.png
 """
@@ -30,11 +31,13 @@ from mixgail.experiments.datasets import (
     expert_source,
     negative_dataset,
     negative_record,
+    pool_dataset,
+    pool_path,
     resolve_expert_source,
     resolve_negative_source,
 )
 from mixgail.experiments.budget import size_budget
-from mixgail.experiments.presets import TASK_SIZED, MethodSpec, Preset
+from mixgail.experiments.presets import TASK_SIZED, MethodSpec, Preset, is_offline, method_roles
 from mixgail.experiments.searches import SearchEntry, column_entries, merge_ledger
 from mixgail.experiments.stage import DEV, Draw, check_stage, claim_stage
 from mixgail.experiments.report import Report, write_report
@@ -50,7 +53,8 @@ GENERIC_NEGATIVE_TRAIN_STEPS = 100_000
 
 DataKey = tuple[Any, ...]
 """A dataset of an experiment: ``("expert", pairs)``, ``("negative", pairs)`` (the preset's own
-negatives) or ``("negative", pairs, tag)`` (a column's own, :class:`~mixgail.experiments.presets.Negatives`)."""
+negatives), ``("negative", pairs, tag)`` (a column's own, :class:`~mixgail.experiments.presets.Negatives`)
+or ``("pool", expert pairs, negative pairs[, tag])`` (those two sets mixed, :func:`pool_key`)."""
 
 
 def negative_key(preset: Preset, method: MethodSpec) -> DataKey:
@@ -61,8 +65,30 @@ def negative_key(preset: Preset, method: MethodSpec) -> DataKey:
     return ("negative", method.negative_pairs, negatives.tag)
 
 
+def pool_key(preset: Preset, method: MethodSpec) -> DataKey:
+    """The key of ``method``'s pool: its expert set and its negative set, mixed."""
+    return ("pool", method.expert_pairs, *negative_key(preset, method)[1:])
+
+
+def role_keys(preset: Preset, method: MethodSpec) -> dict[str, DataKey]:
+    """{dataset role: key} for every role ``method``'s algo takes (an ``unlabelled`` role gets
+    the pool of its expert and negative sets)."""
+    keys = {"expert": ("expert", method.expert_pairs), "unlabelled": pool_key(preset, method)}
+    if method.negative_pairs:
+        keys["negative"] = negative_key(preset, method)
+    roles = method_roles(method.algo)
+    missing = [role for role in roles if role not in keys]
+    if missing or ("unlabelled" in roles and not method.negative_pairs):
+        raise MixgailError(f"{method.label}: {method.algo} takes {', '.join(roles)}, and the column has no "
+                           "negative pairs")
+    return {role: keys[role] for role in roles}
+
+
 def data_path(out: Path, key: DataKey) -> Path:
     """Where the dataset ``key`` lives in the experiment directory ``out``."""
+    if key[0] == "pool":
+        path = pool_path(out / "data", key[1], key[2])
+        return path.with_name(f"{path.name}_{key[3]}") if len(key) > 3 else path
     path = dataset_path(out / "data", key[0], key[1])
     return path.with_name(f"{path.name}_{key[2]}") if len(key) > 2 else path
 
@@ -106,6 +132,11 @@ def prepare_data(
                     window=negatives.window, path=data_path(out, key),
                     record_name=negative_record(negatives.choice, preset.negative_source),
                 )
+        if "unlabelled" in method_roles(method.algo):
+            key = pool_key(preset, method)
+            if key not in paths:
+                paths[key] = pool_dataset(paths[("expert", method.expert_pairs)], paths[negative_key(preset, method)],
+                                          data_path(out, key), seed=draw.negative_seed, log=log)
     for path in sorted(set(paths.values())):
         log("  " + describe(path))
     return paths
@@ -114,7 +145,8 @@ def prepare_data(
 def planned_data(preset: Preset, out: Path) -> dict[DataKey, Path]:
     """Where :func:`prepare_data` will put each dataset of ``preset``, without making any: the
     run configs can then be checked against existing runs before any data is made."""
-    keys = [key for m in preset.methods for key in (("expert", m.expert_pairs), negative_key(preset, m))]
+    keys = [key for m in preset.methods for key in (("expert", m.expert_pairs), negative_key(preset, m),
+                                                     *role_keys(preset, m).values())]
     return {key: data_path(out, key) for key in keys}
 
 
@@ -133,6 +165,10 @@ def make_specs(
     specs = []
     stage_fields = {} if draw == DEV else {"eval_seed": draw.eval_seed}
     for method in preset.methods:
+        if is_offline(method.algo):
+            specs += [offline_spec(preset, method, seed, out, data, overrides, stage_fields)
+                      for seed in draw.train_seeds(seeds)]
+            continue
         for seed in draw.train_seeds(seeds):
             defaults = env_profile(preset.env).train_defaults or {}
             fields: dict[str, Any] = {**defaults, **method.overrides, **(overrides or {})}
@@ -141,10 +177,33 @@ def make_specs(
                 env_kwargs=dict(preset.env_kwargs),
                 expert=str(data[("expert", method.expert_pairs)]),
                 negative=str(data[negative_key(preset, method)]) if method.negative_pairs else "",
+                **({"unlabelled": str(data[pool_key(preset, method)])}
+                   if "unlabelled" in method_roles(method.algo) else {}),
             )
             config = AdversarialConfig(**fields)  # validates now, not in a worker
             specs.append(RunSpec(str(out / method.slug / f"seed_{seed}"), config.to_dict()))
     return specs
+
+
+def offline_spec(preset: Preset, method: MethodSpec, seed: int, out: Path, data: dict[DataKey, Path],
+                 overrides: dict[str, Any] | None, stage_fields: dict[str, Any]) -> RunSpec:
+    """The RunSpec of offline ``method``'s run with ``seed``: its config's defaults, the preset's
+    gradient-step budget (``Preset.grad_steps``; None: the config's own) and a dataset per role;
+    of ``overrides`` only the keys its config has (the command line refuses the others,
+    :func:`mixgail.experiments.presets.check_offline_settings`). Its kind is its algo."""
+    import dataclasses
+
+    from mixgail.trainers.offline_methods import OFFLINE_METHODS
+
+    config_type = OFFLINE_METHODS[method.algo].config
+    names = {f.name for f in dataclasses.fields(config_type)}
+    fields: dict[str, Any] = {k: v for k, v in {**method.overrides, **(overrides or {})}.items() if k in names}
+    fields.update(stage_fields, env=preset.env, seed=seed, env_kwargs=dict(preset.env_kwargs),
+                  **{role: str(data[key]) for role, key in role_keys(preset, method).items()})
+    if preset.grad_steps is not None:
+        fields["steps"] = preset.grad_steps
+    config = config_type(**fields)  # validates now, not in a worker
+    return RunSpec(str(out / method.slug / f"seed_{seed}"), config.to_dict(), kind=method.algo)
 
 
 def changed_settings(spec: RunSpec) -> list[str]:
@@ -162,6 +221,11 @@ def changed_settings(spec: RunSpec) -> list[str]:
         return []
     if not isinstance(stored, dict):
         return []
+    if spec.kind != "adversarial":  # an offline run's config.json: its config's fields, all written
+        expected = json.loads(json.dumps(spec.config))
+        return [f"{key} ({stored.get(key, 'not set')!r} -> {expected.get(key, 'not used')!r})"
+                for key in sorted(set(stored) | set(expected))
+                if key not in RECORDED_ONLY and stored.get(key) != expected.get(key)]
     expected = json.loads(json.dumps(AdversarialConfig.from_dict(dict(spec.config)).run_dict()))
     defaults = json.loads(json.dumps({**AdversarialConfig().to_dict(), **LEGACY_DEFAULTS}))
     changed = []
@@ -229,6 +293,7 @@ def run_experiment(
     force: bool = False,
     draw: Draw = DEV,
     protocol: dict[str, Any] | None = None,
+    baseline: str | None = None,
 ) -> tuple[Report, list[RunResult]]:
     """Run a preset end to end and write its report into ``out``.
 
@@ -237,7 +302,8 @@ def run_experiment(
     (:func:`check_existing_runs`), or with ``force`` deleted and started again. ``draw``: the
     stage and data draw (mixgail/experiments/stage.py), recorded in ``out/stage.json`` with
     ``protocol`` (a test stage's, :mod:`mixgail.experiments.protocol`); ``out`` holding another
-    stage's or draw's runs or data is refused."""
+    stage's or draw's runs or data is refused. ``baseline``: the report's baseline column (None:
+    the one a previous report of ``out`` used, else the first GAIL column)."""
     out = Path(out)
     if seeds <= 0:
         raise MixgailError(f"seeds must be > 0, got {seeds}")
@@ -264,8 +330,10 @@ def run_experiment(
     data = prepare_data(preset, out, log, progress=show_progress, draw=draw)
     specs = make_specs(preset, seeds, out, data, overrides, draw)
     n = len(preset.methods)
-    log(f"{len(specs)} runs ({n} method{'s' if n != 1 else ''} x {seeds} seeds, {preset.steps:,} env steps each) "
-        f"on the {backend} backend")
+    offline = sorted({s.config["steps"] for s in specs if s.kind != "adversarial"})
+    each = f"{preset.steps:,} env steps each" + (
+        f"; the offline columns {'/'.join(f'{k:,}' for k in offline)} gradient steps and 0 env steps" if offline else "")
+    log(f"{len(specs)} runs ({n} method{'s' if n != 1 else ''} x {seeds} seeds, {each}) on the {backend} backend")
     train, copies = split_twins(specs)
     for source, twin in copies:
         log(f"{twin.run_dir}: the same run as {source.run_dir} (same config but the label); copied once it finishes")
@@ -275,5 +343,5 @@ def run_experiment(
     failed = [r for r in results if r.status == "failed"]
     for r in failed:
         log(f"FAILED {r.run_dir}: {r.message}")
-    report = write_report(out, title=preset.title)
+    report = write_report(out, title=preset.title, baseline=baseline)
     return report, results
