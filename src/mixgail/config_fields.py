@@ -8,7 +8,8 @@ docstring, the string literal right under it. From that declaration come
   :mod:`ast`, once per class);
 - :func:`option_name`: the command-line option that sets the field, ``--`` + the name with
   dashes unless the field's metadata names another (``metadata={OPTION: "--threads"}``);
-  the configs' error messages name the option through it (:func:`check_number`).
+  the configs' error messages name the option through it (:func:`check_number`);
+- :func:`option_aliases`: the options it had before, still accepted (``metadata={ALIASES: (...)}``).
 
 The CLI builds its options from these (:mod:`mixgail.cli.options`); nothing here imports
 torch or the trainers.
@@ -29,6 +30,9 @@ from mixgail.errors import MixgailError
 OPTION = "option"
 """Field metadata key: the command-line option of a field whose option is not ``--`` + its
 name with dashes (``torch_threads`` -> ``--threads``)."""
+ALIASES = "aliases"
+"""Field metadata key: further options that set the field, the spellings it had before (accepted,
+not shown in ``--help``; ``ppo_clip``'s ``--ppo-clip`` beside ``--ppo-clip-range``)."""
 
 
 @functools.cache
@@ -70,6 +74,14 @@ def option_name(cls: type, name: str) -> str:
         if f.name == name:
             return f.metadata.get(OPTION, "--" + name.replace("_", "-"))
     return "--" + name.replace("_", "-")
+
+
+def option_aliases(cls: type, name: str) -> tuple[str, ...]:
+    """The further options of field ``name`` of ``cls`` (its metadata's ``ALIASES``; none by default)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            return tuple(f.metadata.get(ALIASES, ()))
+    return ()
 
 
 def nested_option_name(parent: str, name: str) -> str:

@@ -45,9 +45,15 @@ def test_gail_and_mixgail_train_with_ppo(algo, data, tmp_path, capsys) -> None:
 @pytest.mark.parametrize(
     "algo, extra, message",
     [
-        ("gail", ("--ppo-lr", "1e-3"), "--ppo-lr is a ppo setting; it does not apply to --optimizer trpo"),
-        ("mixgail", ("--ppo-epochs", "3"), "ppo-epochs is a ppo setting"),
-        ("gail", ("--optimizer", "ppo", "--max-kl", "0.02"), "--max-kl is a trpo setting; it does not apply to --optimizer ppo"),
+        ("gail", ("--ppo-lr", "1e-3"), "--ppo-lr does not apply to --optimizer trpo, which reads"),
+        ("mixgail", ("--ppo-epochs", "3"), "--ppo-epochs does not apply to --optimizer trpo"),
+        # A setting of another method is refused the same way (issue 30 item 2).
+        ("gail", ("--alpha", "3"), "--alpha does not apply to --algo gail, which reads no method settings; it is a "
+                                   "setting of --algo mixgail (choose it, or leave --alpha at its default 1.0)"),
+        ("mixgail-gradient", ("--cor-offset", "0"), "--cor-offset does not apply to --algo mixgail-gradient, which "
+                                                    "reads --eta0, --eta-schedule, --eta-decay; it is a setting of "
+                                                    "--algo mixgail"),
+        ("gail", ("--optimizer", "ppo", "--max-kl", "0.02"), "--max-kl does not apply to --optimizer ppo, which reads"),
         ("gail", ("--optimizer", "sgd"), "unknown --optimizer 'sgd'; known: trpo, ppo"),
         ("gail", ("--optimizer", "ppo", "--ppo-clip", "0"), "ppo-clip must be > 0"),
         ("gail", ("--optimizer", "ppo", "--ppo-epochs", "0"), "ppo-epochs must be >= 1"),
@@ -76,7 +82,7 @@ def test_experiment_set_reaches_the_optimizer() -> None:
 
     preset = make_preset("table1", "Pendulum-v1")
     assert parse_settings(["optimizer=ppo", "ppo_lr=0.001"], preset) == {"optimizer": "ppo", "ppo_lr": 0.001}
-    with pytest.raises(MixgailError, match="ppo-lr is a ppo setting"):
+    with pytest.raises(MixgailError, match="ppo-lr does not apply to --optimizer trpo"):
         parse_settings(["ppo_lr=0.001"], preset)
     with pytest.raises(MixgailError, match="--set ppo_epochs: expected int, got 2.5"):
         parse_settings(["optimizer=ppo", "ppo_epochs=2.5"], preset)

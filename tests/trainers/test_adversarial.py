@@ -17,6 +17,7 @@ from mixgail.evaluation import eval_protocol
 from mixgail.errors import MixgailError
 from mixgail.trainers.adversarial import AdversarialTrainer
 from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.factories import METHODS
 
 REQUIRED_COLUMNS = [
     "env_steps", "eval_return", "scaled_performance", "eta", "disc/expert_acc", "disc/policy_acc",
@@ -28,8 +29,9 @@ def _config(algo: str, **kw) -> AdversarialConfig:
     base = dict(
         algo=algo, env="Pendulum-v1", steps=4 * 4 * 64, seed=3, num_envs=4, rollout_steps=64,
         eval_every=512, eval_episodes=2, checkpoint_every=2, critic_epochs=2, disc_minibatch=128,
-        eta_decay=0.9,
     )
+    if "eta_decay" in METHODS[algo].settings:  # another method's setting is refused
+        base["eta_decay"] = 0.9
     base.update(kw)
     return AdversarialConfig(**base)
 
@@ -307,8 +309,9 @@ def test_conditional_eta_decays_in_the_loop_exactly_when_v_gail_gains_more(pendu
 
 
 def test_conditional_eta_stays_put_without_the_cor_term(pendulum_expert, pendulum_negative) -> None:
-    """GAIL has no CoR term: eta is 0 and the conditional rule never runs."""
-    trainer = AdversarialTrainer(_config("gail", eta_schedule="conditional", eta_decay=0.5, steps=2 * 2 * 16,
+    """GAIL has no CoR term: eta is 0 and the conditional rule never runs (its default schedule is
+    conditional; another decay would be another method's setting, refused)."""
+    trainer = AdversarialTrainer(_config("gail", eta_schedule="conditional", steps=2 * 2 * 16,
                                          num_envs=2, rollout_steps=16, eval_every=10**9), pendulum_expert, None)
     for _ in range(2):
         stats = trainer.iterate()

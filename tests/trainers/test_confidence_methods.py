@@ -17,6 +17,7 @@ from mixgail.data.pool import mix_demonstrations
 from mixgail.errors import MixgailError
 from mixgail.trainers.adversarial import AdversarialTrainer
 from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.factories import method_spec
 
 METHODS = ("2iwil", "ic-gail")
 
@@ -30,8 +31,9 @@ def pool(pendulum_expert, pendulum_negative):
 def _config(algo: str, **kw) -> AdversarialConfig:
     base = dict(algo=algo, env="Pendulum-v1", steps=4 * 4 * 32, seed=3, num_envs=4, rollout_steps=32,
                 eval_every=256, eval_episodes=2, checkpoint_every=2, critic_epochs=2, disc_minibatch=64,
-                disc_epochs=2, labelled_fraction=0.5, confidence_steps=200)
-    base.update(kw)
+                disc_epochs=2)
+    own = {"labelled_fraction": 0.5, "confidence_steps": 200}  # where the method reads them (else refused)
+    base.update({key: value for key, value in own.items() if key in method_spec(algo).settings}, **kw)
     return AdversarialConfig(**base)
 
 
@@ -121,7 +123,10 @@ def test_bad_input_is_one_line_naming_the_method(pool, pendulum_expert, pendulum
         with pytest.raises(MixgailError, match=message) as info:
             make()
         assert "\n" not in str(info.value)
-    _config("gail", labelled_fraction=7.0)  # a setting GAIL does not read is not checked for it
+    # A setting GAIL does not read is not range-checked for it: it is another method's, refused as such.
+    with pytest.raises(MixgailError, match="^--labelled-fraction does not apply to --algo gail, which reads no "
+                                           "method settings; it is a setting of --algo 2iwil | ic-gail"):
+        _config("gail", labelled_fraction=7.0)
 
 
 @pytest.mark.parametrize("algo", ["gail", "mixgail", "mixgail-gradient"])

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import pytest
 
@@ -117,6 +118,61 @@ def test_a_flat_saved_config_reads_back(tmp_path) -> None:
     assert AdversarialConfig.from_saved(old).cor_offset == 0.0
 
 
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"algo": "gail", "alpha": 3.0}, "--alpha does not apply to --algo gail, which reads no method settings; "
+                                         "it is a setting of --algo mixgail (choose it, or leave --alpha at its "
+                                         "default 1.0)"),
+        ({"algo": "gail", "eta_schedule": "constant"}, "--eta-schedule does not apply to --algo gail, which reads "
+                                                       "no method settings; it is a setting of --algo mixgail | "
+                                                       "mixgail-gradient (choose one"),
+        ({"algo": "mixgail-gradient", "cor_offset": 0.0}, "--cor-offset does not apply to --algo mixgail-gradient, "
+                                                          "which reads --eta0, --eta-schedule, --eta-decay;"),
+        ({"algo": "ic-gail", "confidence_steps": 5}, "--confidence-steps does not apply to --algo ic-gail, which "
+                                                     "reads --labelled-fraction; it is a setting of --algo 2iwil"),
+        ({"algo": "mixgail", "labelled_fraction": 0.5}, "--labelled-fraction does not apply to --algo mixgail, which "
+                                                        "reads --eta0, --eta-schedule, --eta-decay, --alpha,"),
+    ],
+)
+def test_a_setting_of_another_method_is_refused_as_one_of_another_optimizer(kw: dict, message: str) -> None:
+    """Issue 30 item 2: what the method does not read (its MethodSpec.settings leave it out) is
+    refused like another optimiser's setting, naming the method and what it reads; at its default
+    it is accepted and left out of config.json."""
+    with pytest.raises(MixgailError, match="^" + re.escape(message)):
+        AdversarialConfig(**kw)
+    assert "alpha" not in AdversarialConfig(algo="gail", alpha=1.0).run_dict()
+    # The method's own default eta schedule is a default, not a setting of another method.
+    assert AdversarialConfig(algo="gail", eta_schedule="conditional") == AdversarialConfig(algo="gail")
+
+
+def test_the_sections_are_views_through_the_one_table() -> None:
+    from mixgail.trainers.factories import METHODS
+    from mixgail.trainers.optimizers import OPTIMIZERS
+    from mixgail.trainers.sections import SECTION_KEYS, method_settings
+
+    fields = {f.name for f in dataclasses.fields(AdversarialConfig)}
+    assert set(SECTION_KEYS) <= fields
+    assert all(set(spec.settings) <= set(method_settings()) for spec in METHODS.values())
+    assert [k for entry in OPTIMIZERS.values() for k in entry.fields] == [
+        k for k, (section, _) in SECTION_KEYS.items() if section in OPTIMIZERS]
+    config = AdversarialConfig(optimizer="ppo", ppo_clip=0.1, alpha=2.0)
+    assert config.section("ppo")["clip_range"] == 0.1 == config.ppo.clip_range
+    assert config.section("cor") == {"alpha": 2.0, "form": "kernel-ratio", "method": "exact", "offset": 0.5,
+                                     "absorbing": False}
+    trpo = AdversarialConfig().section("trpo")
+    assert {k: getattr(AdversarialConfig().trpo, k) for k in trpo} == trpo  # the typed view agrees
+
+
+def test_a_saved_config_keeps_only_what_its_method_read() -> None:
+    """A checkpoint holds every field, an old one the values of then (cor_offset 0 before 0.5, or a
+    setting an experiment's --set gave every column): what the method did not read takes its default."""
+    saved = {**AdversarialConfig(algo="gail").to_dict(), "cor_offset": 0.0, "alpha": 3.0, "eta_schedule": "constant"}
+    assert AdversarialConfig.from_saved(saved) == AdversarialConfig(algo="gail")
+    config_json = AdversarialConfig(algo="gail").run_dict()  # no cor_offset: GAIL's legacy default does not apply
+    assert AdversarialConfig.from_saved(config_json) == AdversarialConfig(algo="gail")
+
+
 def test_paper_settings_pick_the_papers_eta_decay_unless_a_schedule_is_given() -> None:
     from mixgail.trainers.config import PAPER_ETA_SCHEDULE, PAPER_SETTINGS, with_paper_settings
 
@@ -127,6 +183,8 @@ def test_paper_settings_pick_the_papers_eta_decay_unless_a_schedule_is_given() -
     # MG (const) is one of the paper's columns too: a given schedule is not a contradiction.
     assert with_paper_settings({"eta_schedule": "constant"}, option, "mixgail")["eta_schedule"] == "constant"
     assert "eta_schedule" not in with_paper_settings({}, option, "gail")  # GAIL has no eta
+    assert "cor_offset" not in with_paper_settings({}, option, "gail")  # nor CoR: only what it reads
+    AdversarialConfig(algo="gail", **with_paper_settings({}, option, "gail"))
     assert AdversarialConfig(algo="mixgail").eta_schedule == "constant"  # the default, with the centred CoR
 
 

@@ -24,7 +24,7 @@ def _half(config):
     return FixedWeights({"gail": 0.5})
 
 
-SPEC = MethodSpec(("gail",), _half, unused_fields=METHODS["gail"].unused_fields)
+SPEC = MethodSpec(("gail",), _half)  # reads no method settings, as GAIL
 BROKEN = "not a MethodSpec"
 '''
 

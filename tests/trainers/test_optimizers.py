@@ -71,9 +71,9 @@ def test_the_registry_names_config_fields() -> None:
     [
         ({"optimizer": "adam"}, "unknown --optimizer 'adam'; known: trpo, ppo"),
         ({"optimizer": 1}, "unknown --optimizer 1"),
-        ({"ppo_lr": 1e-3}, "--ppo-lr is a ppo setting; it does not apply to --optimizer trpo"),
-        ({"optimizer": "ppo", "max_kl": 0.02}, "--max-kl is a trpo setting; it does not apply to --optimizer ppo"),
-        ({"optimizer": "ppo", "fisher_fraction": 0.5}, "--fisher-fraction is a trpo setting"),
+        ({"ppo_lr": 1e-3}, "--ppo-lr does not apply to --optimizer trpo, which reads --max-kl, --damping, --fisher-fraction; it is a setting of --optimizer ppo"),
+        ({"optimizer": "ppo", "max_kl": 0.02}, "--max-kl does not apply to --optimizer ppo, which reads --ppo-lr"),
+        ({"optimizer": "ppo", "fisher_fraction": 0.5}, "--fisher-fraction does not apply to --optimizer ppo"),
         ({"optimizer": "ppo", "ppo_lr": "fast"}, "--ppo-lr must be a finite number, got 'fast'"),
         ({"optimizer": "ppo", "ppo_lr": 0.0}, "--ppo-lr must be > 0"),
         ({"optimizer": "ppo", "ppo_epochs": 2.5}, "--ppo-epochs must be a finite integer, got 2.5"),

@@ -37,8 +37,7 @@ def bonus_method(monkeypatch):
     monkeypatch.setitem(TERMS, "bonus", lambda config, expert, negative: BonusTerm(0.25))
     monkeypatch.setitem(METHODS, "gail-bonus", MethodSpec(
         ("gail", "bonus"), lambda config: FixedWeights({"gail": 1.0, "bonus": 0.5}),
-        unused_fields=METHODS["gail"].unused_fields,
-    ))  # fmt: skip
+    ))  # fmt: skip (reads no method settings, as GAIL)
     return "gail-bonus"
 
 

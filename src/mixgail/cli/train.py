@@ -37,7 +37,7 @@ from mixgail.errors import MixgailError
 from mixgail.locking import OutputLock
 from mixgail.outputs import claim_output
 from mixgail.progress import console_progress
-from mixgail.trainers.config import AdversarialConfig
+from mixgail.trainers.config import UNUSED_FIELDS, AdversarialConfig
 from mixgail.trainers.factories import METHODS
 from mixgail.trainers.offline_methods import CHECKPOINT_FILE as OFFLINE_CHECKPOINT  # torch-free: the runs import it
 from mixgail.trainers.offline_methods import OFFLINE_METHODS, OfflineMethod
@@ -76,11 +76,11 @@ def _option(field: str) -> str:
 
 
 def _owners(field: str) -> list[str]:
-    """The methods that read config field ``field`` (an adversarial method: unless its spec lists
-    it unused; ``address``, for --address: the adversarial ones)."""
+    """The methods that read config field ``field`` (an adversarial method: unless it is a method
+    setting its spec does not name, ``UNUSED_FIELDS``; ``address``, for --address: the adversarial ones)."""
     if field == "address":
         return list(METHODS)
-    adversarial = [name for name, spec in METHODS.items() if field in ADVERSARIAL_FIELDS and field not in spec.unused_fields]
+    adversarial = [name for name in METHODS if field in ADVERSARIAL_FIELDS and field not in UNUSED_FIELDS[name]]
     return adversarial + [name for name in OFFLINE_METHODS if field in FIELDS_OF[name]]
 
 

@@ -26,20 +26,40 @@ from mixgail.config_fields import OPTION, check_number, check_widths, option_nam
 from mixgail.errors import MixgailError
 from mixgail.evaluation import EVAL_SEED
 from mixgail.rewards.forms import COR_FORMS, COR_METHODS, GRAD_PENALTY_TARGETS, REWARD_FORMS
-from mixgail.trainers.factories import METHODS, check_terms, method_spec
+from mixgail.trainers.factories import METHODS, MethodSpec, check_terms, method_spec
 from mixgail.trainers.optimizers import OPTIMIZERS
+from mixgail.trainers.sections import SECTION_KEYS, method_settings
 
 ALGOS = tuple(METHODS)
 """The built-in methods (:data:`mixgail.trainers.factories.METHODS`)."""
-UNUSED_FIELDS = {algo: spec.unused_fields for algo, spec in METHODS.items()}
-"""Fields a method does not read (its ``MethodSpec.unused_fields``): left out of its run's
-config.json (GAIL's would otherwise list eta0 and eta_schedule), kept in the checkpoint so that
---resume compares whole configs."""
 
-UNUSED_OPTIMIZER_FIELDS = {
-    name: tuple(f for other, entry in OPTIMIZERS.items() if other != name for f in entry.fields)
-    for name in OPTIMIZERS
-}
+ROLE_FIELDS = ("expert", "negative", "unlabelled")
+"""The dataset paths, one per role (``MethodSpec.roles``): a method reads those of its roles."""
+
+
+def unread_method_settings(spec: MethodSpec) -> tuple[str, ...]:
+    """The methods' settings that ``spec``'s method does not read (those its ``settings`` leave
+    out): refused when changed from their defaults, like another optimiser's."""
+    return tuple(key for key in method_settings() if key not in spec.settings)
+
+
+def unread_optimizer_settings(optimizer: str) -> tuple[str, ...]:
+    """The other optimisers' settings (their ``OPTIMIZERS`` entries' ``fields``)."""
+    return tuple(f for other, entry in OPTIMIZERS.items() if other != optimizer for f in entry.fields)
+
+
+def unused_fields(spec: MethodSpec) -> tuple[str, ...]:
+    """The fields ``spec``'s method does not read: the methods' settings its ``settings`` leave
+    out and the datasets of the roles it does not take."""
+    return (*unread_method_settings(spec), *(role for role in ROLE_FIELDS if role not in spec.roles))
+
+
+UNUSED_FIELDS = {algo: unused_fields(spec) for algo, spec in METHODS.items()}
+"""Fields a method does not read (the methods' settings its ``MethodSpec.settings`` leave out,
+the datasets of roles it does not take): left out of its run's config.json (GAIL's would
+otherwise list eta0 and eta_schedule), kept in the checkpoint at their defaults."""
+
+UNUSED_OPTIMIZER_FIELDS = {name: unread_optimizer_settings(name) for name in OPTIMIZERS}
 """Fields a policy optimiser does not read (the other optimisers' settings): left out of its
 run's config.json like ``UNUSED_FIELDS``, and refused when changed from their defaults."""
 
@@ -82,11 +102,14 @@ def with_paper_settings(settings: dict[str, Any], option: Callable[[str, Any], s
     Raises:
         MixgailError: a given setting contradicts the paper's.
     """
-    for key, paper in PAPER_SETTINGS.items():
+    # Only the paper's settings that the method reads: GAIL's --paper has no CoR.
+    unread = unread_method_settings(METHODS[algo]) if algo in METHODS else ()
+    ours = {key: value for key, value in PAPER_SETTINGS.items() if key not in unread}
+    for key, paper in ours.items():
         if key in settings and settings[key] != paper:
             raise MixgailError(f"{option(key, settings[key])} contradicts --paper (the paper's {key} is "
                                f"{paper!r}); drop one of them")
-    paper = {**settings, **PAPER_SETTINGS}
+    paper = {**settings, **ours}
     schedule = METHODS[algo].paper_eta_schedule if algo in METHODS else None
     if schedule is not None:
         paper.setdefault("eta_schedule", schedule)
@@ -276,7 +299,7 @@ class AdversarialConfig:
         _check_number("eta0", self.eta0, float, 0.0, True)
         _check_number("eta_decay", self.eta_decay, float, 0.0, False, high=1.0)
         validate_eta(self.eta0, str(self.eta_schedule), self.eta_decay)  # the schedule's name
-        if self.eta_schedule == "conditional" and not spec.conditional_eta and "eta_schedule" not in spec.unused_fields:
+        if self.eta_schedule == "conditional" and not spec.conditional_eta and "eta_schedule" in spec.settings:
             # Eqs. 12-13 compare V_D with the critic of the eta-weighted term; this method has none.
             raise MixgailError(f"{_option('eta_schedule')} conditional needs a CoR critic (eqs. 12-13), which "
                                f"{self.algo} does not have; use exponential or constant")
@@ -295,7 +318,7 @@ class AdversarialConfig:
         for name in ("critic_lr", "disc_lr"):
             _check_number(name, getattr(self, name), float, 0.0, False)
         self._validate_disc_stabilisers()
-        self._validate_confidence(spec.unused_fields)
+        self._validate_confidence(spec.settings)
         _check_number("gamma", self.gamma, float, 0.0, False, high=1.0)
         _check_number("lam", self.lam, float, 0.0, True, high=1.0)
         _check_number("log_std_init", self.log_std_init, float, -math.inf, True)
@@ -303,6 +326,7 @@ class AdversarialConfig:
             raise MixgailError(f"{_option('env_kwargs')} must be a mapping of keyword arguments, got {self.env_kwargs!r}")
         self._validate_rollout_workers()
         self._validate_optimizer()
+        self._refuse_unread(spec)
 
     def _validate_disc_stabilisers(self) -> None:
         """The discriminator's stabilisers: a weight >= 0 and a known target for the gradient
@@ -314,16 +338,16 @@ class AdversarialConfig:
         _check_number("disc_replay", self.disc_replay, int, 1, True)
         _check_number("disc_max_accuracy", self.disc_max_accuracy, float, 0.5, False, high=1.0)
 
-    def _validate_confidence(self, unused: tuple[str, ...]) -> None:
+    def _validate_confidence(self, read: tuple[str, ...]) -> None:
         """The confidence methods' settings, where the method reads them: a labelled fraction in
         (0, 1] (some pool episodes must carry their confidence) and >= 1 classifier step."""
-        if "labelled_fraction" not in unused:
+        if "labelled_fraction" in read:
             value, option = self.labelled_fraction, _option("labelled_fraction")
             if (not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value)
                     or not 0 < value <= 1):
                 raise MixgailError(f"{option} must be in (0, 1] (the share of the pool's pairs whose confidence "
                                    f"{self.algo} sees), got {value!r}")
-        if "confidence_steps" not in unused:
+        if "confidence_steps" in read:
             _check_number("confidence_steps", self.confidence_steps, int, 1, True)
 
     def _validate_rollout_workers(self) -> None:
@@ -342,8 +366,7 @@ class AdversarialConfig:
         _check_choice("rollout_backend", self.rollout_backend, BACKENDS)
 
     def _validate_optimizer(self) -> None:
-        """The optimiser's name, every optimiser's settings (types and ranges), and the other
-        optimisers' settings left at their defaults."""
+        """The optimiser's name and every optimiser's settings (types and ranges)."""
         _check_choice("optimizer", self.optimizer, OPTIMIZERS)
         for name, kind, low, inclusive in (
             ("max_kl", float, 0.0, False), ("damping", float, 0.0, True), ("entropy_coef", float, 0.0, True),
@@ -353,15 +376,26 @@ class AdversarialConfig:
         ):  # fmt: skip
             _check_number(name, getattr(self, name), kind, low, inclusive)
         _check_number("fisher_fraction", self.fisher_fraction, float, 0.0, False, high=1.0)
-        defaults = {f.name: f.default for f in dataclasses.fields(self)}
-        for name in UNUSED_OPTIMIZER_FIELDS[self.optimizer]:
-            if getattr(self, name) != defaults[name]:
-                owner = next(o for o, entry in OPTIMIZERS.items() if name in entry.fields)
-                choose = _option("optimizer")
-                raise MixgailError(
-                    f"{_option(name)} is a {owner} setting; it does not apply to {choose} {self.optimizer} "
-                    f"(choose {choose} {owner}, or leave it at its default {defaults[name]!r})"
-                )
+
+    def _refuse_unread(self, spec: MethodSpec) -> None:
+        """A setting of another method or optimiser, changed from its default, is refused, the
+        same way for both: one line naming the option, what the chosen one takes and whose
+        setting it is. (Unchanged, it is left out of config.json: :meth:`run_dict`.)"""
+        defaults = _defaults(spec)
+        readers = {"algo": {name: other.settings for name, other in METHODS.items()},
+                   "optimizer": {name: entry.fields for name, entry in OPTIMIZERS.items()}}
+        for choice, what, unread in (("algo", "method", unread_method_settings(spec)),
+                                     ("optimizer", "optimiser", unread_optimizer_settings(self.optimizer))):
+            for name in unread:
+                if getattr(self, name) != defaults[name]:
+                    chosen, choose, option = getattr(self, choice), _option(choice), _option(name)
+                    takes = ", ".join(_option(k) for k in readers[choice][chosen]) or f"no {what} settings"
+                    owners = " | ".join(other for other, keys in readers[choice].items() if name in keys)
+                    raise MixgailError(
+                        f"{option} does not apply to {choose} {chosen}, which reads {takes}; it is a setting of "
+                        f"{choose} {owners} (choose {'one' if '|' in owners else 'it'}, or leave {option} at its default "
+                        f"{defaults[name]!r})"
+                    )
 
     # ---------------------------------------------------------------- derived values
     @property
@@ -408,15 +442,36 @@ class AdversarialConfig:
     def run_dict(self) -> dict[str, Any]:
         """What the run's config.json records: :meth:`to_dict` without the fields the method
         and the policy optimiser do not use (``UNUSED_FIELDS``, ``UNUSED_OPTIMIZER_FIELDS``)."""
-        unused = (*method_spec(self.algo).unused_fields, *UNUSED_OPTIMIZER_FIELDS.get(self.optimizer, ()))
+        unused = (*unused_fields(method_spec(self.algo)), *unread_optimizer_settings(self.optimizer))
         return {k: v for k, v in self.to_dict().items() if k not in unused}
+
+    def section(self, name: str) -> dict[str, Any]:
+        """The settings of section ``name`` (``"cor"``, ``"ppo"``, ...; the table
+        :data:`~mixgail.trainers.sections.SECTION_KEYS`) as {section field: value}:
+        ``section("ppo")["clip_range"]`` is ``ppo_clip``."""
+        return {field: getattr(self, key) for key, (section, field) in SECTION_KEYS.items() if section == name}
+
+    def given(self) -> dict[str, Any]:
+        """The fields that differ from the defaults of the config's method (:meth:`to_dict`'s
+        values): what makes this config other than ``AdversarialConfig(algo=self.algo)``."""
+        defaults = AdversarialConfig(algo=self.algo).to_dict()
+        return {k: v for k, v in self.to_dict().items() if v != defaults[k]}
 
     @classmethod
     def from_saved(cls, d: dict[str, Any]) -> AdversarialConfig:
         """The config a checkpoint or config.json recorded: a field it lacks (the run predates
         the field) takes the value such runs ran with (:data:`LEGACY_DEFAULTS`), not today's
-        default."""
-        return cls.from_dict({**LEGACY_DEFAULTS, **d})
+        default. A setting its method or optimiser did not read is not part of the run: it
+        takes its default (a checkpoint holds every field, an old one the values of then)."""
+        d = dict(d)
+        spec = METHODS.get(d.get("algo", cls.algo))
+        if spec is not None:
+            unread = {*unread_method_settings(spec), *unread_optimizer_settings(d.get("optimizer", cls.optimizer))}
+            d = {k: v for k, v in d.items() if k not in unread}
+            legacy = {k: v for k, v in LEGACY_DEFAULTS.items() if k not in unread}
+        else:
+            legacy = LEGACY_DEFAULTS
+        return cls.from_dict({**legacy, **d})
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AdversarialConfig:
@@ -425,6 +480,12 @@ class AdversarialConfig:
         if unknown:
             raise MixgailError(f"unknown config fields: {', '.join(sorted(unknown))}")
         return cls(**d)
+
+
+def _defaults(spec: MethodSpec) -> dict[str, Any]:
+    """Every field's default; the eta schedule's is the method's (``MethodSpec.default_eta_schedule``)."""
+    defaults = {f.name: f.default for f in dataclasses.fields(AdversarialConfig)}
+    return {**defaults, "eta_schedule": spec.default_eta_schedule}
 
 
 def _option(name: str) -> str:

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 from mixgail.algos.weights import EtaWeights, FixedWeights
 from mixgail.errors import MixgailError
 from mixgail.plugins import METHOD_GROUP, load_plugins
+from mixgail.trainers.sections import section_keys
 
 # The reward terms and losses import torch (and numba), which takes seconds; the factories
 # import them when they run, so that AdversarialConfig, which reads METHODS, and with it
@@ -126,10 +127,8 @@ def _ic_gail_demos(config: RunConfig, datasets: Mapping[str, Demonstrations]) ->
     return make_ic_gail_demos(config, datasets)
 
 
-_COR_FIELDS = ("alpha", "cor_form", "cor_method", "cor_offset", "cor_absorbing")
-_ETA_FIELDS = ("eta0", "eta_schedule", "eta_decay")
-_CONFIDENCE_FIELDS = ("labelled_fraction", "confidence_steps")
-"""The confidence methods' settings (2IWIL reads both, IC-GAIL the first)."""
+_ETA, _COR = section_keys("eta"), section_keys("cor")
+"""The eta schedule's settings and CoR's (the sections of mixgail.trainers.sections)."""
 
 
 @dataclass(frozen=True)
@@ -152,8 +151,12 @@ class MethodSpec:
     """The dataset roles the method takes (names in :data:`mixgail.data.demonstrations.ROLES`:
     ``expert``, ``negative``, ``unlabelled``), each given as ``--ROLE PATH``; every one is
     required and no other is accepted."""
-    unused_fields: tuple[str, ...] = ()
-    """Config fields the method does not read: left out of its config.json."""
+    settings: tuple[str, ...] = ()
+    """The method settings it reads: flat keys of the methods' sections
+    (:data:`mixgail.trainers.sections.SECTION_KEYS`: ``eta0``, ``alpha``, ...). Any other of
+    those keys is refused when changed from its default and left out of the run's config.json,
+    as the other optimisers' settings are; the settings every method reads (``gamma``,
+    ``disc_lr``, ...) belong to no section."""
     default_eta_schedule: str = "conditional"
     """eta_schedule when the config leaves it None."""
     paper_eta_schedule: str | None = None
@@ -180,26 +183,21 @@ def _gail_weights(config: RunConfig) -> WeightSchedule:
 
 
 METHODS: dict[str, MethodSpec] = {
-    "gail": MethodSpec(
-        ("gail",), _gail_weights,
-        unused_fields=(*_ETA_FIELDS, "negative", "unlabelled", *_COR_FIELDS, *_CONFIDENCE_FIELDS),
-    ),
+    "gail": MethodSpec(("gail",), _gail_weights),
     # Constant eta by default: with the centred CoR the term no longer pays for length, so
     # there is no bias left for a decay to remove, and on Racing-v0 the decay took CoR's weight
     # away before the policy reached the corner where the negatives crash (docs/rewards.md).
     # The paper's MixGAIL decays eta by eqs. 12-13 ("MG (decay)"); --paper picks that.
     "mixgail": MethodSpec(("gail", "cor"), _eta_weights("cor"), roles=("expert", "negative"),
-                          unused_fields=("unlabelled", *_CONFIDENCE_FIELDS), default_eta_schedule="constant",
-                          paper_eta_schedule="conditional"),
+                          settings=(*_ETA, *_COR), default_eta_schedule="constant", paper_eta_schedule="conditional"),
     "mixgail-gradient": MethodSpec(
         ("gail",), _eta_weights(None), _negative_loss, disc_negatives=True, roles=("expert", "negative"),
-        unused_fields=("unlabelled", *_COR_FIELDS, *_CONFIDENCE_FIELDS), default_eta_schedule="exponential",
-        conditional_eta=False,
+        settings=_ETA, default_eta_schedule="exponential", conditional_eta=False,
     ),
     "2iwil": MethodSpec(("gail",), _gail_weights, make_demos=_iwil_demos, roles=("unlabelled",),
-                        unused_fields=(*_ETA_FIELDS, "expert", "negative", *_COR_FIELDS)),
+                        settings=("labelled_fraction", "confidence_steps")),
     "ic-gail": MethodSpec(("gail",), _gail_weights, make_demos=_ic_gail_demos, roles=("unlabelled",),
-                          unused_fields=(*_ETA_FIELDS, "expert", "negative", *_COR_FIELDS, "confidence_steps")),
+                          settings=("labelled_fraction",)),
 }
 """``AdversarialConfig.algo`` -> its :class:`MethodSpec`."""
 

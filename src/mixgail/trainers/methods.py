@@ -67,7 +67,9 @@ class _Method:
         **overrides: Any,
     ) -> None:
         source = check_env_source(env)
-        fields = config.to_dict() if config is not None else {}
+        # What the given config sets (a config of another method brings its settings, not its
+        # method's defaults: this method's hold, and another method's setting is refused).
+        fields = config.given() if config is not None else {}
         fields.update(overrides, algo=self.algo, env=env_source_id(source))
         config = AdversarialConfig(**fields)
         self._lock: OutputLock | None = None

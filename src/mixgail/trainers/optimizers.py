@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from mixgail.trainers.factories import RunConfig
+from mixgail.trainers.sections import section_keys
 
 # The optimisers import torch, which takes seconds; the factories import them when they run,
 # so that AdversarialConfig, which reads OPTIMIZERS, and with it the CLI's --help stay free of it.
@@ -23,7 +24,8 @@ if TYPE_CHECKING:
 @dataclass(frozen=True)
 class OptimizerEntry:
     fields: tuple[str, ...]
-    """AdversarialConfig fields that only this optimiser reads."""
+    """AdversarialConfig fields that only this optimiser reads: its section's flat keys
+    (:func:`mixgail.trainers.sections.section_keys` of its name)."""
     make: Callable[[RunConfig, GaussianActor], PolicyOptimizer]
     """Build the optimiser for a run, bound to its actor."""
 
@@ -42,10 +44,8 @@ def _make_ppo(config: RunConfig, actor: GaussianActor) -> PolicyOptimizer:
 
 
 OPTIMIZERS: dict[str, OptimizerEntry] = {
-    "trpo": OptimizerEntry(("max_kl", "damping", "fisher_fraction"), _make_trpo),
-    "ppo": OptimizerEntry(
-        ("ppo_lr", "ppo_epochs", "ppo_minibatch", "ppo_clip", "ppo_target_kl", "ppo_max_grad_norm"), _make_ppo
-    ),
+    "trpo": OptimizerEntry(section_keys("trpo"), _make_trpo),
+    "ppo": OptimizerEntry(section_keys("ppo"), _make_ppo),
 }
 
 
