@@ -218,3 +218,60 @@ def test_own_spaces_on_two_dev_envs_choose_by_the_mean_and_count_every_env(tmp_p
     by_label = {m.label: m for m in verdict.methods}
     assert by_label["GAIL (tuned)"].overrides == summary["best"]["GAIL"] and by_label["GAIL"].overrides == {}
     assert by_label["MixGAIL (tuned)"].search[0].env_steps == 1024 and not by_label["MixGAIL"].search
+
+
+def test_points_listed_one_by_one_screen_options_at_equal_budgets() -> None:
+    from mixgail.experiments.tuning import check_grid, method_spaces
+
+    preset = make_preset("matrix", ENV)
+    screen = [{}, {"disc_spectral_norm": True}, {"disc_grad_penalty": 1.0, "disc_grad_penalty_target": "r1"}]
+    spaces = method_spaces(preset, {}, None, screen)
+    assert all(points == screen for points in spaces.values())  # every method the same three points
+    assert [point_name(p) for p in screen][:2] == ["defaults", "disc_spectral_norm-True"]
+    # With a method's own keys, each listed point is crossed with them (still equal counts).
+    own = {"MixGAIL": {"eta_schedule": ["constant", "conditional"]}, "GAIL": {"reward_form": ["-logD", "logit"]},
+           "MixGAIL (paper)": {"disc_lr": [1e-4, 3e-4]}}
+    crossed = method_spaces(preset, {}, own, screen)
+    assert crossed["GAIL"][:2] == [{"reward_form": "-logD"}, {"reward_form": "logit"}]
+    assert [len(p) for p in crossed.values()] == [6, 6, 6]
+    for args, message in [
+        (({}, None, [{}, {}]), "--point defaults is listed twice"),
+        (({}, None, []), "no --point given"),
+        (({}, {"GAIL": {"disc_spectral_norm": [False, True]}}, screen), "also in the shared space"),
+    ]:
+        with pytest.raises(MixgailError, match=message):
+            method_spaces(preset, *args)
+    with pytest.raises(MixgailError, match="not both"):
+        check_grid(preset, {"max_kl": [0.01, 0.02]}, {}, screen)
+    with pytest.raises(MixgailError, match="--grid cor_offset: the preset's methods differ in it"):
+        check_grid(preset, {}, {}, [{"cor_offset": 0.0}])
+    with pytest.raises(MixgailError, match="--grid disc_spectral_norm: also given by --set"):
+        check_grid(preset, {}, {"disc_spectral_norm": True}, screen)
+
+
+def test_the_last_three_evaluations_can_choose_instead_of_the_auc(tuned) -> None:
+    import numpy as np
+
+    from mixgail.experiments.metrics import stability
+    from mixgail.experiments.statistics import iqm
+
+    out, _ = tuned
+    preset = make_preset("matrix", ENV, steps=256, pairs=64)
+    listed = [{"max_kl": 0.01}, {"max_kl": 0.05}]
+    summary, results = run_tuning(preset, {}, 1, out, overrides=TINY, workers=2, show_progress=False,
+                                  log=lambda line: None, points=listed, criterion="last3")
+    assert [r.status for r in results] == ["skipped"] * 6  # the same runs as the grid's, listed one by one
+    assert summary["criterion"] == "IQM mean of the last three evaluations" and summary["criterion_key"] == "last3"
+    for label in summary["methods"]:
+        last3 = []
+        for p in listed:
+            runs = build_report(out / point_name(p)).runs[label]
+            kept = [stability(run.scaled) for run in runs]
+            last3.append(iqm(np.array([k.last_mean for k in kept])))
+            row = summary["points"][listed.index(p)]["scores"][label]
+            assert row["last3"] == pytest.approx(last3[-1]) and row["holds"] == sum(k.holds for k in kept)
+        assert summary["best"][label] == listed[0 if last3[0] >= last3[1] else 1], (label, last3)
+    text = (out / "tuning.md").read_text()
+    assert "Criterion: the IQM mean of the last three evaluations" in text and " hold" in text
+    with pytest.raises(MixgailError, match="--criterion 'best': not a criterion; known: auc, last3"):
+        run_tuning(preset, {}, 1, out, overrides=TINY, points=listed, criterion="best", log=lambda line: None)

@@ -6,9 +6,13 @@ method of the preset with the same seeds and env steps, and each method keeps it
 point. A method can also search a space of its own (``--grid-for LABEL:KEY=V1,V2,...``, e.g.
 MixGAIL's eta schedule beside the grid every method shares); then every method must have as
 many points as every other, so that the budgets (points x seeds x env steps) are equal, or the
-search is refused before anything runs. The criterion is the IQM over seeds of the area under the scaled-performance curve
-(mean score over the run: it rewards reaching the expert sooner and staying there); ties go
-to the earlier grid point. Keys that tell the preset's methods apart (its per-method
+search is refused before anything runs. The criterion (``--criterion``, :data:`CRITERIA`) is by
+default the IQM over seeds of the area under the scaled-performance curve (mean score over the
+run: it rewards reaching the expert sooner and staying there); ``last3`` ranks by the IQM over
+seeds of each run's mean of its last three evaluations instead (what a run kept at the end, for a
+search whose question is stability: docs/discriminator.md); ties go to the earlier grid point.
+Instead of a product, the shared points can be listed one by one (``--point KEY=V,KEY=V``,
+``--point defaults`` for the defaults' point), e.g. to screen options one at a time. Keys that tell the preset's methods apart (its per-method
 overrides, e.g. the paper's settings) are not searched: they are the methods.
 
 Layout of a tuning directory::
@@ -39,17 +43,27 @@ from typing import Any
 from mixgail.checkpoint import atomic_write_text
 from mixgail.errors import MixgailError
 from mixgail.experiments.datasets import check_expert_source, resolve_expert_source
+from mixgail.experiments.metrics import stability
 from mixgail.experiments.presets import GENERIC_STEPS, TASK_SIZED, Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.runner import check_existing_runs, make_specs, planned_data, prepare_data
 from mixgail.experiments.searches import SearchEntry
 from mixgail.experiments.settings import values_read
 from mixgail.experiments.stage import DEV, check_stage, claim_stage
+from mixgail.experiments.statistics import iqm_estimate
 from mixgail.experiments.sweep import RunResult, run_sweep
 
 TUNING_FILE = "tuning.json"
-CRITERION = "IQM AUC"
-"""How a method's grid points are ranked (see the module docstring)."""
+CRITERIA = {
+    "auc": "IQM AUC",
+    "last3": "IQM mean of the last three evaluations",
+}
+"""How a method's grid points can be ranked (``--criterion``; see the module docstring): the
+key of each point's score and its name in tuning.md."""
+CRITERION = CRITERIA["auc"]
+"""The default criterion's name."""
+DEFAULTS_POINT = "defaults"
+"""The name (directory and ``--point``) of the point that sets nothing: every setting its default."""
 
 
 def grid_points(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
@@ -69,8 +83,30 @@ def grid_points(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
 
 
+def listed_points(points: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Shared points given one by one (``--point``), checked: at least one, none twice (the
+    empty point, every setting at its default, at most once).
+
+    Raises:
+        MixgailError: no point, or a point listed twice.
+    """
+    if not points:
+        raise MixgailError("no --point given")
+    seen = set()
+    for point in points:
+        key = json.dumps(point, sort_keys=True)
+        if key in seen:
+            raise MixgailError(f"--point {point_name(point)} is listed twice")
+        seen.add(key)
+    return [dict(p) for p in points]
+
+
 def point_name(point: dict[str, Any]) -> str:
-    """A directory name for a grid point: ``max_kl-0.02_disc_lr-0.0001``."""
+    """A directory name for a grid point: ``max_kl-0.02_disc_lr-0.0001`` (``defaults``: the
+    point that sets nothing)."""
+    if not point:
+        return DEFAULTS_POINT
+
     def text(v: Any) -> str:
         raw = "-".join(str(x) for x in v) if isinstance(v, (list, tuple)) else str(v)
         return "".join(c if c.isalnum() or c in ".-" else "-" for c in raw)
@@ -78,23 +114,37 @@ def point_name(point: dict[str, Any]) -> str:
     return "_".join(f"{key}-{text(value)}" for key, value in point.items())
 
 
-def check_grid(preset: Preset, grid: dict[str, Sequence[Any]], overrides: dict[str, Any]) -> None:
-    """Refuse a grid key that tells the preset's methods apart or that ``--set`` also gives: the
-    rule of ``--set`` (:func:`mixgail.experiments.settings.values_read`), so a key every method
-    that reads it sets alike (Table II's eta schedule) is searched as it can be set."""
+def check_grid(preset: Preset, grid: dict[str, Sequence[Any]], overrides: dict[str, Any],
+               points: Sequence[dict[str, Any]] | None = None) -> None:
+    """Refuse a grid key (of ``grid``, or of the listed ``points``) that tells the preset's
+    methods apart or that ``--set`` also gives: the rule of ``--set``
+    (:func:`mixgail.experiments.settings.values_read`), so a key every method that reads it sets
+    alike (Table II's eta schedule) is searched as it can be set."""
+    if points is not None:
+        if grid:
+            raise MixgailError("give the shared points as --grid (their product) or as --point (one by one), not both")
+        for key in dict.fromkeys(k for p in listed_points(points) for k in p):
+            _check_key(preset, key, overrides)
+        return
     for key in grid:
-        if len(values_read(preset, key)) > 1:
-            raise MixgailError(f"--grid {key}: the preset's methods differ in it (it is what tells them apart), "
-                               "so it is not tuned")
-        if key in overrides:
-            raise MixgailError(f"--grid {key}: also given by --set; drop one of them")
+        _check_key(preset, key, overrides)
     grid_points(grid)
 
 
+def _check_key(preset: Preset, key: str, overrides: dict[str, Any]) -> None:
+    """Refuse one search key (see :func:`check_grid`)."""
+    if len(values_read(preset, key)) > 1:
+        raise MixgailError(f"--grid {key}: the preset's methods differ in it (it is what tells them apart), "
+                           "so it is not tuned")
+    if key in overrides:
+        raise MixgailError(f"--grid {key}: also given by --set; drop one of them")
+
+
 def method_spaces(preset: Preset, grid: dict[str, Sequence[Any]],
-                  method_grids: dict[str, dict[str, Sequence[Any]]] | None = None) -> dict[str, list[dict[str, Any]]]:
-    """Each method's grid points: the product of the shared ``grid`` and its own
-    ``method_grids[label]``, in that order.
+                  method_grids: dict[str, dict[str, Sequence[Any]]] | None = None,
+                  points: Sequence[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
+    """Each method's grid points: the product of the shared ``grid`` (or the shared ``points``
+    listed one by one) and its own ``method_grids[label]``, in that order.
 
     Raises:
         MixgailError: a key in both, a label not of the preset, no search at all, or methods
@@ -104,13 +154,19 @@ def method_spaces(preset: Preset, grid: dict[str, Sequence[Any]],
     unknown = set(method_grids) - {m.label for m in preset.methods}
     if unknown:
         raise MixgailError(f"--grid-for {', '.join(sorted(unknown))}: not a method of {preset.name}")
+    shared = listed_points(points) if points is not None else None
+    shared_keys = set(grid) | {k for p in shared or () for k in p}
     spaces = {}
     for m in preset.methods:
         own = dict(method_grids.get(m.label, {}))
-        for key in set(own) & set(grid):
-            raise MixgailError(f"--grid-for {m.label}:{key}: also in --grid (the shared space); drop one of them")
-        spaces[m.label] = grid_points({**grid, **own}) if (grid or own) else [{}]
-    if all(points == [{}] for points in spaces.values()):
+        for key in set(own) & shared_keys:
+            raise MixgailError(f"--grid-for {m.label}:{key}: also in the shared space (--grid or --point); drop one "
+                               "of them")
+        if shared is not None:
+            spaces[m.label] = [{**p, **q} for p in shared for q in (grid_points(own) if own else [{}])]
+        else:
+            spaces[m.label] = grid_points({**grid, **own}) if (grid or own) else [{}]
+    if all(method_points == [{}] for method_points in spaces.values()) and shared is None:
         raise MixgailError("the grid is empty: give at least one --grid KEY=V1,V2 or --grid-for LABEL:KEY=V1,V2")
     counts = {label: len(points) for label, points in spaces.items()}
     if len(set(counts.values())) > 1:
@@ -138,13 +194,17 @@ def run_tuning(
     log: Callable[[str], None] = print,
     force: bool = False,
     method_grids: dict[str, dict[str, Sequence[Any]]] | None = None,
+    points: Sequence[dict[str, Any]] | None = None,
+    criterion: str = "auc",
 ) -> tuple[dict[str, Any], list[RunResult]]:
     """Run every method of ``preset`` at each of its grid points and choose each method's best.
 
     ``preset``: one preset, or the same preset on several dev envs (one per env; the choice is
     the best mean over them). ``grid``: the space every method shares; ``method_grids``: each
     method's own keys (see
-    :func:`method_spaces`; every method gets the same number of points). ``overrides``:
+    :func:`method_spaces`; every method gets the same number of points); ``points``: the shared
+    points listed one by one instead of ``grid``'s product; ``criterion``: a key of
+    :data:`CRITERIA`, what ranks a method's points. ``overrides``:
     settings shared by every run (``--set``); a grid key may not repeat one, nor be one of the
     preset's per-method keys. Tuning is a dev-stage search: it runs on dev draw 0's data, seeds
     and evaluation episodes and refuses a directory of another stage. Rerun with the same
@@ -169,12 +229,13 @@ def run_tuning(
     roots = {p.env: out / env_dir_name(p.env) if len(per_env) > 1 else out for p in per_env}
     if seeds <= 0:
         raise MixgailError(f"seeds must be > 0, got {seeds}")
-    if grid:
-        check_grid(preset, grid, overrides or {})
+    check_criterion(criterion)
+    if grid or points is not None:
+        check_grid(preset, grid, overrides or {}, points)
     for label, own in (method_grids or {}).items():
         for key in set(own) & set(overrides or {}):
             raise MixgailError(f"--grid-for {label}:{key}: also given by --set; drop one of them")
-    spaces = method_spaces(preset, grid, method_grids)
+    spaces = method_spaces(preset, grid, method_grids, points)
     points = []  # every point any method runs, in order of first appearance: one report each
     for method_points in spaces.values():
         points += [p for p in method_points if p not in points]
@@ -211,39 +272,56 @@ def run_tuning(
     reports = {p.env: [write_report(roots[p.env] / point_name(q), title=f"{p.title}, {point_name(q)}") for q in points]
                for p in per_env}
     if len(per_env) == 1:
-        summary = summarise_tuning(preset, points, reports[preset.env], seeds, overrides or {}, spaces, out)
+        summary = summarise_tuning(preset, points, reports[preset.env], seeds, overrides or {}, spaces, out, criterion)
     else:
-        summary = summarise_envs(per_env, points, reports, seeds, overrides or {}, spaces, out)
+        summary = summarise_envs(per_env, points, reports, seeds, overrides or {}, spaces, out, criterion)
     atomic_write_text(out / TUNING_FILE, json.dumps(summary, indent=2) + "\n")
     atomic_write_text(out / "tuning.md", render_tuning(summary))
     return summary, results
 
 
+def check_criterion(criterion: str) -> None:
+    """Refuse a criterion that is not a key of :data:`CRITERIA`, in one line."""
+    if criterion not in CRITERIA:
+        raise MixgailError(f"--criterion {criterion!r}: not a criterion; known: {', '.join(CRITERIA)}")
+
+
+def _method_scores(report: Report, label: str) -> dict[str, Any]:
+    """One method's scores at one point: IQM AUC and final score with their CIs, the IQM of the
+    runs' last-three means (``last3``) and how many seeds hold (docs/evaluation.md)."""
+    stats = report.statistics[label]
+    kept = [stability(run.scaled) for run in report.runs[label] if len(run.scaled)]
+    last3 = iqm_estimate([s.last_mean for s in kept]) if kept else None
+    return {
+        "auc": stats["auc"].value, "auc_ci": [stats["auc"].low, stats["auc"].high],
+        "final": stats["final"].value, "final_ci": [stats["final"].low, stats["final"].high],
+        "last3": last3.value if last3 else float("nan"), "last3_ci": [last3.low, last3.high] if last3 else None,
+        "holds": sum(s.holds for s in kept), "seeds": len(report.runs[label]),
+    }
+
+
+def _best_points(rows: list[dict[str, Any]], labels: Sequence[str], criterion: str) -> dict[str, dict[str, Any]]:
+    """Each method's point with the highest ``criterion`` score (ties: the earlier point)."""
+    best = {}
+    for label in labels:
+        scored = [(row["scores"][label][criterion], -i, row) for i, row in enumerate(rows) if label in row["scores"]]
+        if scored:
+            best[label] = dict(max(scored, key=lambda t: (t[0], t[1]))[2]["point"])
+    return best
+
+
 def summarise_tuning(preset: Preset, points: list[dict[str, Any]], reports: list[Report], seeds: int,
                      overrides: dict[str, Any], spaces: dict[str, list[dict[str, Any]]] | None = None,
-                     out: Path | None = None) -> dict[str, Any]:
-    """Every point's IQM AUC and final score per method (``reports[i]`` is ``points[i]``'s), each
-    method's best point, and each method's search space, budget and search entry."""
+                     out: Path | None = None, criterion: str = "auc") -> dict[str, Any]:
+    """Every point's scores per method (``reports[i]`` is ``points[i]``'s; :func:`_method_scores`),
+    each method's best point by ``criterion``, and each method's search space, budget and search
+    entry."""
     spaces = spaces or {m.label: points for m in preset.methods}
     rows = []
     for p, report in zip(points, reports, strict=True):
-        scores = {}
-        for method in preset.methods:
-            stats = report.statistics.get(method.label)
-            if stats is None:
-                continue
-            scores[method.label] = {
-                "auc": stats["auc"].value, "auc_ci": [stats["auc"].low, stats["auc"].high],
-                "final": stats["final"].value, "final_ci": [stats["final"].low, stats["final"].high],
-                "seeds": len(report.runs[method.label]),
-            }
+        scores = {m.label: _method_scores(report, m.label) for m in preset.methods if m.label in report.statistics}
         rows.append({"point": p, "dir": point_name(p), "scores": scores})
-    best: dict[str, dict[str, Any]] = {}
-    for method in preset.methods:
-        scored = [(row["scores"][method.label]["auc"], -i, row) for i, row in enumerate(rows)
-                  if method.label in row["scores"]]
-        if scored:
-            best[method.label] = dict(max(scored, key=lambda t: (t[0], t[1]))[2]["point"])
+    best = _best_points(rows, [m.label for m in preset.methods], criterion)
     search = {}
     for m in preset.methods:
         keys = tuple(dict.fromkeys(k for p in spaces[m.label] for k in p))
@@ -256,7 +334,8 @@ def summarise_tuning(preset: Preset, points: list[dict[str, Any]], reports: list
         "preset": preset.name, "env": preset.env, "title": preset.title, "steps": preset.steps, "seeds": seeds,
         "methods": [m.label for m in preset.methods],
         "grid_keys": list(dict.fromkeys(k for p in points for k in p)), "set": overrides,
-        "criterion": CRITERION, "budget_env_steps_per_method": max(budgets.values()),
+        "criterion": CRITERIA[criterion], "criterion_key": criterion,
+        "budget_env_steps_per_method": max(budgets.values()),
         "budget_env_steps": budgets, "stage": "dev",
         "spaces": {label: [dict(p) for p in method_points] for label, method_points in spaces.items()},
         "search": search, "points": rows, "best": best,
@@ -265,11 +344,12 @@ def summarise_tuning(preset: Preset, points: list[dict[str, Any]], reports: list
 
 def summarise_envs(per_env: list[Preset], points: list[dict[str, Any]], reports: dict[str, list[Report]],
                    seeds: int, overrides: dict[str, Any], spaces: dict[str, list[dict[str, Any]]],
-                   out: Path) -> dict[str, Any]:
+                   out: Path, criterion: str = "auc") -> dict[str, Any]:
     """:func:`summarise_tuning` over several envs: each point's score for a method is the mean
-    over the envs of each env's IQM AUC (and final score), each env's own figures beside it;
-    the budget counts every env."""
-    by_env = {p.env: summarise_tuning(p, points, reports[p.env], seeds, overrides, spaces, out) for p in per_env}
+    over the envs of each env's IQM AUC (final score, last-three mean; holds: their sum), each
+    env's own figures beside it; the budget counts every env."""
+    by_env = {p.env: summarise_tuning(p, points, reports[p.env], seeds, overrides, spaces, out, criterion)
+              for p in per_env}
     first = by_env[per_env[0].env]
     rows = []
     for i, p in enumerate(points):
@@ -278,32 +358,38 @@ def summarise_envs(per_env: list[Preset], points: list[dict[str, Any]], reports:
             own = {env: s["points"][i]["scores"].get(label) for env, s in by_env.items()}
             if any(v is None for v in own.values()):
                 continue
+            mean = {key: float(sum(v[key] for v in own.values()) / len(own)) for key in ("auc", "final", "last3")}
             scores[label] = {
-                "auc": float(sum(v["auc"] for v in own.values()) / len(own)), "auc_ci": None,
-                "final": float(sum(v["final"] for v in own.values()) / len(own)), "final_ci": None,
+                "auc": mean["auc"], "auc_ci": None, "final": mean["final"], "final_ci": None,
+                "last3": mean["last3"], "last3_ci": None, "holds": sum(v["holds"] for v in own.values()),
                 "seeds": min(v["seeds"] for v in own.values()), "per_env": own,
             }
         rows.append({"point": p, "dir": point_name(p), "scores": scores})
-    best = {}
-    for label in first["methods"]:
-        scored = [(row["scores"][label]["auc"], -i, row) for i, row in enumerate(rows) if label in row["scores"]]
-        if scored:
-            best[label] = dict(max(scored, key=lambda t: (t[0], t[1]))[2]["point"])
+    best = _best_points(rows, first["methods"], criterion)
     envs = tuple(p.env for p in per_env)
     search = {label: {**entry, "envs": list(envs), "env_steps": entry["env_steps"] * len(envs)}
               for label, entry in first["search"].items()}
     budgets = {label: entry["env_steps"] for label, entry in search.items()}
     return {
         **first, "env": ", ".join(envs), "envs": list(envs), "title": f"{per_env[0].name} on {', '.join(envs)}",
-        "criterion": f"mean over the {len(envs)} envs of each env's IQM AUC",
+        "criterion": f"mean over the {len(envs)} envs of each env's {CRITERIA[criterion]}",
         "budget_env_steps_per_method": max(budgets.values()), "budget_env_steps": budgets, "search": search,
         "points": rows, "best": best,
     }
 
 
+CRITERION_MEANING = {
+    "auc": "mean scaled performance over the run, IQM over seeds",
+    "last3": "mean scaled performance of the run's last three evaluations, IQM over seeds; the seeds that "
+             "hold are given beside it",
+}
+"""What each criterion measures, in tuning.md's words."""
+
+
 def render_tuning(summary: dict[str, Any]) -> str:
-    """tuning.md: the search as it was run, every score, each method's choice."""
+    """tuning.md: the search as it was run, every score by the criterion, each method's choice."""
     methods = summary["methods"]
+    key = summary.get("criterion_key", "auc")
     lines = [
         f"# Tuning: {summary['title']}", "",
         f"Grid over {', '.join(summary['grid_keys'])}: {len(summary['points'])} point(s), each running every "
@@ -311,7 +397,7 @@ def render_tuning(summary: dict[str, Any]) -> str:
         f"{' on each of ' + str(len(summary['envs'])) + ' envs' if summary.get('envs') else ''}, so every method had the same "
         f"budget: {summary['budget_env_steps_per_method']:,} env steps. Shared settings (--set): "
         f"{json.dumps(summary['set']) if summary['set'] else 'none'}. Criterion: the {summary['criterion']} "
-        "(mean scaled performance over the run, IQM over seeds; ties to the earlier point).", "",
+        f"({CRITERION_MEANING[key]}; ties to the earlier point).", "",
         *_space_lines(summary),
         "| grid point | " + " | ".join(methods) + " |",
         "|---|" + "---|" * len(methods),
@@ -321,7 +407,7 @@ def render_tuning(summary: dict[str, Any]) -> str:
         for label in methods:
             s = row["scores"].get(label)
             mark = " **(chosen)**" if summary["best"].get(label) == row["point"] else ""
-            cells.append(_score_cell(s) + mark if s else "no runs")
+            cells.append(_score_cell(s, key) + mark if s else "no runs")
         lines.append(f"| `{row['dir']}` | " + " | ".join(cells) + " |")
     lines += ["", "Chosen settings per method:", ""]
     for label in methods:
@@ -329,11 +415,17 @@ def render_tuning(summary: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _score_cell(score: dict[str, Any]) -> str:
-    """``0.512 [0.401, 0.620]`` (one env), or the mean with each env's IQM AUC (several)."""
-    if score.get("auc_ci") is not None:
-        return f"{score['auc']:.3f} [{score['auc_ci'][0]:.3f}, {score['auc_ci'][1]:.3f}]"
-    return f"{score['auc']:.3f} (" + ", ".join(f"{env}: {v['auc']:.3f}" for env, v in score["per_env"].items()) + ")"
+def _score_cell(score: dict[str, Any], key: str = "auc") -> str:
+    """``0.512 [0.401, 0.620]`` (one env), or the mean with each env's own (several), of the
+    criterion ``key``; with ``last3``, the seeds that hold after it (``, 2/3 hold``)."""
+    if score.get(f"{key}_ci") is not None:
+        cell = f"{score[key]:.3f} [{score[f'{key}_ci'][0]:.3f}, {score[f'{key}_ci'][1]:.3f}]"
+    else:
+        cell = f"{score[key]:.3f} (" + ", ".join(f"{env}: {v[key]:.3f}" for env, v in score["per_env"].items()) + ")"
+    if key == "last3":
+        total = sum(v["seeds"] for v in score["per_env"].values()) if "per_env" in score else score["seeds"]
+        cell += f", {score['holds']}/{total} hold"
+    return cell
 
 
 def _space_lines(summary: dict[str, Any]) -> list[str]:
