@@ -33,7 +33,7 @@ def test_bad_input_is_one_line_and_overwrites_nothing(tmp_path, capsys):
     assert main(["expert", "--env", "NoSuch-v0", "--steps", "10", "--out", str(fresh)]) == 1
     assert "unknown env" in capsys.readouterr().err
     assert main(["expert", *SMALL, "--algo", "sac", "--out", str(fresh)]) == 1
-    assert "unknown --algo" in capsys.readouterr().err
+    assert "unknown --optimizer" in capsys.readouterr().err
     assert main(["expert", *SMALL, "--gamma", "1.5", "--out", str(fresh)]) == 1
     assert "gamma" in capsys.readouterr().err
     assert not fresh.exists()

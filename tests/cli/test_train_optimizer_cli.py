@@ -53,9 +53,9 @@ def test_gail_and_mixgail_train_with_ppo(algo, data, tmp_path, capsys) -> None:
         ("mixgail-gradient", ("--cor-offset", "0"), "--cor-offset does not apply to --algo mixgail-gradient, which "
                                                     "reads --eta0, --eta-schedule, --eta-decay; it is a setting of "
                                                     "--algo mixgail"),
-        ("gail", ("--optimizer", "ppo", "--max-kl", "0.02"), "--max-kl does not apply to --optimizer ppo, which reads"),
+        ("gail", ("--optimizer", "ppo", "--max-kl", "0.02"), "--trpo-max-kl does not apply to --optimizer ppo, which reads"),
         ("gail", ("--optimizer", "sgd"), "unknown --optimizer 'sgd'; known: trpo, ppo"),
-        ("gail", ("--optimizer", "ppo", "--ppo-clip", "0"), "ppo-clip must be > 0"),
+        ("gail", ("--optimizer", "ppo", "--ppo-clip", "0"), "ppo-clip-range must be > 0"),
         ("gail", ("--optimizer", "ppo", "--ppo-epochs", "0"), "ppo-epochs must be >= 1"),
         ("bc", ("--optimizer", "ppo"), "--optimizer do(es) not apply to --algo bc"),
     ],

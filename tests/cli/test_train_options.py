@@ -52,13 +52,57 @@ def _opts(name: str) -> dict[str, object]:
     return out
 
 
+RENAMED = {"train": {"--ppo-clip": "--ppo-clip-range", "--ppo-minibatch": "--ppo-minibatch-size",
+                     "--max-kl": "--trpo-max-kl"},
+           "expert": {"--algo": "--optimizer"}}
+"""Options of before whose canonical spelling is now the other command's (issue 30 item 2)."""
+
+
 @pytest.mark.parametrize(("command", "before"), [("train", TRAIN_OPTIONS_BEFORE), ("expert", EXPERT_OPTIONS_BEFORE)])
 def test_every_option_of_before_is_still_there(command: str, before: tuple[str, ...], capsys, monkeypatch) -> None:
     assert set(before) <= set(_opts(command))
     monkeypatch.setenv("COLUMNS", "250")
     assert main([command, "--help"]) == 0
     shown = capsys.readouterr().out
-    assert all(option in shown for option in before)
+    assert all(RENAMED[command].get(option, option) in shown for option in before)
+    hidden = {opt for param in _command(command).params if param.hidden for opt in param.opts}  # type: ignore[attr-defined]
+    assert set(RENAMED[command]) <= hidden  # the alias works and --help shows the one spelling
+
+
+PPO_TRPO_OPTIONS = ("--optimizer", "--ppo-lr", "--ppo-epochs", "--ppo-minibatch-size", "--ppo-clip-range",
+                    "--ppo-target-kl", "--ppo-max-grad-norm", "--trpo-max-kl", "--trpo-damping",
+                    "--trpo-fisher-fraction")
+"""The optimisers' settings that both commands have, in their one (canonical) spelling."""
+PPO_TRPO_ALIASES = ("--algo", "--ppo-clip", "--ppo-minibatch", "--max-kl", "--damping", "--fisher-fraction")
+
+
+def test_train_and_expert_spell_ppo_and_trpo_settings_alike() -> None:
+    """One spelling per setting across `mixgail train` and `mixgail expert` (issue 30 item 2): the
+    sections' table gives both commands the same canonical options and the old spellings as aliases."""
+    for command in ("train", "expert"):
+        params = {opt: param for param in _command(command).params for opt in param.opts}  # type: ignore[attr-defined]
+        assert all(option in params and not params[option].hidden for option in PPO_TRPO_OPTIONS), command
+        aliases = [a for a in PPO_TRPO_ALIASES if not (command == "train" and a == "--algo")]  # train's is the method
+        assert all(alias in params and params[alias].hidden for alias in aliases), command
+
+
+def test_an_alias_sets_the_same_field_and_not_twice(parsed, monkeypatch, capsys) -> None:
+    import mixgail.cli.rl as rl
+
+    assert main(_train("--optimizer", "ppo", "--ppo-clip", "0.3", "--ppo-minibatch", "64", "--max-kl", "0.01")) == 0
+    assert (parsed[-1].config().ppo_clip, parsed[-1].config().ppo_minibatch) == (0.3, 64)
+    assert main(_train("--optimizer", "ppo", "--ppo-clip-range", "0.3", "--ppo-minibatch-size", "64")) == 0
+    assert (parsed[-1].config().ppo_clip, parsed[-1].config().ppo_minibatch) == (0.3, 64)
+    assert main(_train("--ppo-clip", "0.3", "--ppo-clip-range", "0.3")) == 1
+    assert capsys.readouterr().err.strip() == "error: --ppo-clip-range and --ppo-clip are one setting; give it once"
+    seen: list = []
+    monkeypatch.setattr(rl, "_train", lambda config, *args, **kw: seen.append(config))
+    monkeypatch.setattr(rl, "claim_output", lambda *a, **kw: _Nothing())
+    assert main(["expert", "--env", "Pendulum-v1", "--steps", "64", "--out", "o", "--algo", "trpo", "--max-kl", "0.02",
+                 "--ppo-clip", "0.1", "--ppo-minibatch", "32", "--damping", "0.2", "--lr", "1e-3"]) == 0  # fmt: skip
+    (config,) = seen
+    assert (config.algo, config.trpo.max_kl, config.trpo.damping) == ("trpo", 0.02, 0.2)
+    assert (config.ppo.clip_range, config.ppo.minibatch_size, config.lr) == (0.1, 32, 1e-3)
 
 
 @pytest.mark.parametrize("cls", [AdversarialConfig, *(method.config for method in OFFLINE_METHODS.values())])
@@ -143,7 +187,7 @@ def test_bc_options_reach_the_bc_config(parsed) -> None:
         (("--critic-lr", "0"), "gail", "--critic-lr must be > 0"),
         (("--cor-form", "nope"), "mixgail", "unknown --cor-form 'nope'"),
         (("--lr", "0.1", "--batch-size", "2"), "gail", "--batch-size, --lr do(es) not apply to --algo gail"),
-        (("--num-envs", "2", "--max-kl", "0.1"), "bc", "--num-envs, --max-kl do(es) not apply to --algo bc"),
+        (("--num-envs", "2", "--max-kl", "0.1"), "bc", "--num-envs, --trpo-max-kl do(es) not apply to --algo bc"),
         (("--lr", "-1"), "bc", "--lr must be > 0"),
     ],
 )

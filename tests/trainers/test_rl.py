@@ -73,7 +73,7 @@ def test_resume_continues_from_the_saved_state(tmp_path):
 def test_invalid_config_is_rejected_before_writing(tmp_path):
     with pytest.raises(MixgailError, match="steps"):
         train_expert(tiny("ppo", steps=0), tmp_path / "x")
-    with pytest.raises(MixgailError, match="algo"):
+    with pytest.raises(MixgailError, match="optimizer"):
         train_expert(tiny("sac"), tmp_path / "x")
     assert not (tmp_path / "x").exists()
 

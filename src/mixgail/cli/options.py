@@ -4,8 +4,12 @@ A config field is declared once, with its docstring (:mod:`mixgail.config_fields
 lists its config classes and gets, per field,
 
 - the option ``--`` + the field's name with dashes (or the option its metadata names:
-  ``--threads``, ``--backend``), ``--x/--no-x`` for a bool; a nested dataclass field
-  (``ExpertConfig.ppo``) gives one option per field of it, prefixed (``--ppo-clip-range``);
+  ``--threads``, ``--backend``, an optimiser setting's section option ``--ppo-clip-range``),
+  ``--x/--no-x`` for a bool; a nested dataclass field (``ExpertConfig.ppo``) gives one option
+  per field of it, prefixed (``--ppo-clip-range``). The spellings an option had before are
+  aliases of it, accepted and not shown in ``--help`` (the field's ``ALIASES`` metadata; a nested
+  field's come from the sections' table, :func:`mixgail.trainers.sections.aliases_of`), so
+  ``mixgail train`` and ``mixgail expert`` take the same names for PPO's and TRPO's settings;
 - the help: the field's docstring; a field of a second config whose docstring differs adds
   ``<label>: <its docstring>``, a field only the second config has is ``<label>: ...`` alone;
 - the type from the annotation: numbers and words as Click reads them; layer widths
@@ -36,7 +40,9 @@ from typing import Any
 
 import typer
 
-from mixgail.config_fields import field_docs, help_text, nested_option_name, option_name
+from mixgail.config_fields import field_docs, help_text, nested_option_name, option_aliases, option_name
+from mixgail.errors import MixgailError
+from mixgail.trainers.sections import aliases_of
 
 FieldPath = tuple[str, ...]
 """A field of a config, nested fields by their parent: ("steps",), ("ppo", "clip_range")."""
@@ -70,28 +76,41 @@ class ConfigOption:
     required: bool = False
     param_type: Any = None
     """The parameter's type when not the field's (a Path for a dataset path)."""
+    aliases: tuple[str, ...] = ()
+    """Further options that set the field (the spellings of before), hidden from ``--help``."""
 
     @property
     def param(self) -> str:
         """The Python parameter name (unique within a command)."""
         return "_".join(self.path)
 
-    def parameter(self) -> inspect.Parameter:
-        """The typer.Option parameter for this option."""
+    def alias_param(self, index: int) -> str:
+        """The Python parameter name of alias ``index``."""
+        return f"{self.param}__alias{index}"
+
+    def parameters(self) -> list[inspect.Parameter]:
+        """The typer.Option parameters for this option: its own, then one hidden per alias."""
+        return [self._parameter(self.param, self.option, self.help, hidden=False)] + [
+            self._parameter(self.alias_param(i), alias, f"Alias of {self.option}.", hidden=True)
+            for i, alias in enumerate(self.aliases)
+        ]
+
+    def _parameter(self, param: str, name: str, text: str, hidden: bool) -> inspect.Parameter:
         kind = self.param_type or self.kind
         if kind == str | None:
             kind = str  # none given: the config's own default (e.g. the method's eta schedule)
         extra: dict[str, Any] = {}
-        decls = [self.option]
+        decls = [name]
         if kind is bool:
-            decls = [f"{self.option}/--no-{self.option[2:]}"]
+            decls = [f"{name}/--no-{name[2:]}"]
         elif kind not in (int, float, str, Path):
-            parser = _parser(self.option, kind)
+            parser = _parser(name, kind)
             extra["parser"], extra["metavar"] = parser, parser.metavar  # type: ignore[attr-defined]
             kind = object
-        option = typer.Option(... if self.required else None, *decls, help=self.help, show_default=False, **extra)
-        annotation = kind if self.required else kind | None
-        return inspect.Parameter(self.param, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=annotation)
+        required = self.required and not hidden
+        option = typer.Option(... if required else None, *decls, help=text, show_default=False, hidden=hidden, **extra)
+        annotation = kind if required else kind | None
+        return inspect.Parameter(param, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=annotation)
 
 
 def _shown(default: Any) -> str | None:
@@ -160,7 +179,7 @@ def config_options(
             text += _defaults_note(entry["defaults"], name in preset)
         options.append(ConfigOption(
             (name,), option_name(entry["cls"], name), kind, helps.get(name, text), default,
-            required=name in required, param_type=param_types.get(name),
+            required=name in required, param_type=param_types.get(name), aliases=option_aliases(entry["cls"], name),
         ))  # fmt: skip
     return options
 
@@ -178,7 +197,8 @@ def _nested(parent: str, cls: type, default: Any, preset: bool) -> list[ConfigOp
     return [
         ConfigOption((parent, f.name), nested_option_name(parent, f.name), hints[f.name],
                      f"{parent}: {help_text(docs.get(f.name, ''))}"
-                     + _defaults_note([("", getattr(default, f.name))], preset), getattr(default, f.name))
+                     + _defaults_note([("", getattr(default, f.name))], preset), getattr(default, f.name),
+                     aliases=aliases_of(parent, f.name))
         for f in dataclasses.fields(cls)
     ]  # fmt: skip
 
@@ -190,19 +210,24 @@ def config_command(options: Sequence[ConfigOption]) -> Callable[[Callable[..., A
     def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
         own = [p for p in inspect.signature(fn, eval_str=True).parameters.values() if p.name != "settings"]
         names = [p.name for p in own] + [o.param for o in options]
-        opts = [o.option for o in options]
+        opts = [name for o in options for name in (o.option, *o.aliases)]
         assert len(set(names)) == len(names) and len(set(opts)) == len(opts), f"{fn.__name__}: options named twice"
 
         @functools.wraps(fn)
         def command(**values: Any) -> Any:
             settings = {}
             for option in options:
-                value = values.pop(option.param)
-                if value is not None:
-                    settings[option.path] = None if value is NULL else value
+                given = [(name, value) for name, value in
+                         ((option.option, values.pop(option.param)),
+                          *((alias, values.pop(option.alias_param(i))) for i, alias in enumerate(option.aliases)))
+                         if value is not None]  # fmt: skip
+                if len(given) > 1:
+                    raise MixgailError(f"{' and '.join(name for name, _ in given)} are one setting; give it once")
+                if given:
+                    settings[option.path] = None if given[0][1] is NULL else given[0][1]
             return fn(settings, **values)
 
-        generated = [o.parameter() for o in options]
+        generated = [param for o in options for param in o.parameters()]
         own = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in own]
         command.__signature__ = inspect.Signature([*generated, *own])  # type: ignore[attr-defined]
         command.__annotations__ = {}

@@ -83,7 +83,7 @@ def _train(config: ExpertConfig, out: Path, resume: bool, steps: int, quiet: boo
         saved = ExpertConfig.from_dict(state["config"])
         if (saved.env, saved.algo, saved.seed) != (config.env, config.algo, config.seed):
             raise MixgailError(f"{out} holds a run of {saved.env} / {saved.algo} / seed {saved.seed}; "
-                               "resume it with the same --env, --algo and --seed")
+                               "resume it with the same --env, --optimizer and --seed")
         _check_given(saved, given or {}, out / "state.pt")
         config = ExpertConfig.from_dict({**_asdict(saved), "steps": steps})
         done = int(state["env_steps"])

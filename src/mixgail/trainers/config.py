@@ -28,7 +28,7 @@ from mixgail.evaluation import EVAL_SEED
 from mixgail.rewards.forms import COR_FORMS, COR_METHODS, GRAD_PENALTY_TARGETS, REWARD_FORMS
 from mixgail.trainers.factories import METHODS, MethodSpec, check_terms, method_spec
 from mixgail.trainers.optimizers import OPTIMIZERS
-from mixgail.trainers.sections import SECTION_KEYS, method_settings
+from mixgail.trainers.sections import SECTION_KEYS, field_metadata, method_settings
 
 ALGOS = tuple(METHODS)
 """The built-in methods (:data:`mixgail.trainers.factories.METHODS`)."""
@@ -223,26 +223,26 @@ class AdversarialConfig:
     optimizer: str = "trpo"
     """Policy optimiser: trpo (the paper's) | ppo; the other's settings must stay at their
     defaults."""
-    max_kl: float = 0.01
+    max_kl: float = field(default=0.01, metadata=field_metadata('max_kl'))
     """TRPO KL bound delta."""
-    damping: float = 0.1
+    damping: float = field(default=0.1, metadata=field_metadata('damping'))
     """TRPO Fisher damping."""
-    fisher_fraction: float = 0.2
+    fisher_fraction: float = field(default=0.2, metadata=field_metadata('fisher_fraction'))
     """Fraction of the batch used for TRPO's Fisher-vector products (the gradient and the
     line search use all of it); 0.2 is the usual subsampling and 5x cheaper per CG step."""
     entropy_coef: float = 0.0
     """Entropy bonus lambda (TRPO and PPO)."""
-    ppo_lr: float = 3e-4
+    ppo_lr: float = field(default=3e-4, metadata=field_metadata('ppo_lr'))
     """PPO: Adam learning rate of the actor (constant)."""
-    ppo_epochs: int = 10
+    ppo_epochs: int = field(default=10, metadata=field_metadata('ppo_epochs'))
     """PPO: passes over the batch per policy step."""
-    ppo_minibatch: int = 256
+    ppo_minibatch: int = field(default=256, metadata=field_metadata('ppo_minibatch'))
     """PPO: rows per gradient step."""
-    ppo_clip: float = 0.2
+    ppo_clip: float = field(default=0.2, metadata=field_metadata('ppo_clip'))
     """PPO: clip the probability ratio to [1 - clip, 1 + clip]."""
-    ppo_target_kl: float = 0.05
+    ppo_target_kl: float = field(default=0.05, metadata=field_metadata('ppo_target_kl'))
     """PPO: stop a policy step once a minibatch's approximate KL exceeds this (0: never)."""
-    ppo_max_grad_norm: float = 0.5
+    ppo_max_grad_norm: float = field(default=0.5, metadata=field_metadata('ppo_max_grad_norm'))
     """PPO: clip the gradient norm of each step."""
     eval_every: int = 10_000
     """Evaluate on the true reward every this many env steps (never used for training)."""

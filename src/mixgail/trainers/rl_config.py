@@ -27,8 +27,9 @@ class ExpertConfig:
 
     env: str = "Pendulum-v1"
     """Gymnasium env id (RCCar-v0, Racing-v0 or any env with a Box action space)."""
-    algo: str = "ppo"
-    """Policy optimiser: ppo or trpo."""
+    algo: str = field(default="ppo", metadata={config_fields.OPTION: "--optimizer", config_fields.ALIASES: ("--algo",)})
+    """Policy optimiser: ppo or trpo (config.json's ``algo``; the option is ``--optimizer``, as
+    ``mixgail train``'s, ``--algo`` an alias)."""
     steps: int = 300_000
     """Training budget in env steps (summed over the sub-envs)."""
     seed: int = 0
@@ -51,8 +52,9 @@ class ExpertConfig:
     """Multiply the env reward by this for training (statistics stay in true units)."""
     normalize_rewards: bool = True
     """Divide training rewards by the running std of the discounted return (after reward_scale)."""
-    lr: float = 3e-4
-    """Adam learning rate (PPO: actor and critic jointly)."""
+    lr: float = field(default=3e-4, metadata={config_fields.OPTION: "--ppo-lr", config_fields.ALIASES: ("--lr",)})
+    """PPO: Adam learning rate of the actor and the critic, jointly (config.json's ``lr``; the
+    option is ``--ppo-lr``, as ``mixgail train``'s, ``--lr`` an alias)."""
     anneal_lr: bool = True
     """PPO: decay the learning rate linearly to 0 over the budget."""
     critic_lr: float = 1e-3

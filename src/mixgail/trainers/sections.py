@@ -76,7 +76,8 @@ def field_metadata(key: str) -> dict[str, Any]:
     section's (``--ppo-clip-range``), the flat key's option (``--ppo-clip``) an alias."""
     section, name = SECTION_KEYS[key]
     assert section in OPTIMIZER_SECTIONS, f"{key}: only the optimisers' options are the section's"
-    return {OPTION: nested_option_name(section, name), ALIASES: (flag(key),)}
+    own = nested_option_name(section, name)
+    return {OPTION: own, ALIASES: tuple(alias for alias in (flag(key),) if alias != own)}
 
 
 def aliases_of(section: str, name: str) -> tuple[str, ...]:
