@@ -4,9 +4,13 @@ Every hyperparameter is a field with a docstring, declared once: the docstring i
 ``--help`` of its ``mixgail train`` option (generated from the fields, :mod:`mixgail.cli.options`),
 :meth:`AdversarialConfig.validate` is the one place its value is checked, and the messages
 name the option (:func:`mixgail.config_fields.option_name`). The config is frozen
-(``dataclasses.replace`` makes a changed copy); values derived from fields are properties,
-among them the policy optimisers' settings as :class:`~mixgail.algos.configs.TRPOConfig` /
-:class:`~mixgail.algos.configs.PPOConfig` views. The resolved config is written flat to
+(``dataclasses.replace`` makes a changed copy); values derived from fields are properties.
+A setting that not every method or optimiser reads belongs to a section (``eta``, ``cor``,
+``confidence``; ``trpo``, ``ppo``) through the one table of flat keys,
+:data:`mixgail.trainers.sections.SECTION_KEYS`: :meth:`AdversarialConfig.section` is a section's
+view, the policy optimisers' typed as :class:`~mixgail.algos.configs.TRPOConfig` /
+:class:`~mixgail.algos.configs.PPOConfig`, and a section setting the run's method or optimiser
+does not read is refused (the same rule for both). The resolved config is written flat to
 ``config.json`` next to the results, so that reports read files, not code.
 """
 
@@ -400,19 +404,19 @@ class AdversarialConfig:
     # ---------------------------------------------------------------- derived values
     @property
     def trpo(self) -> TRPOConfig:
-        """The TRPO step's settings (``optimizer = trpo``), a view of the flat fields."""
-        return TRPOConfig(max_kl=self.max_kl, damping=self.damping, entropy_coef=self.entropy_coef,
-                          fisher_fraction=self.fisher_fraction)  # fmt: skip
+        """The TRPO step's settings (``optimizer = trpo``): the ``trpo`` section as a
+        :class:`TRPOConfig`, with the shared ``entropy_coef``."""
+        return TRPOConfig(**self.section("trpo"), entropy_coef=self.entropy_coef)
 
     @property
     def ppo(self) -> PPOConfig:
-        """The PPO step's settings (``optimizer = ppo``; its learning rate is ``ppo_lr``), a
-        view of the flat fields; ``ppo_target_kl`` 0 is None (never stop early)."""
-        return PPOConfig(
-            clip_range=self.ppo_clip, epochs=self.ppo_epochs, minibatch_size=self.ppo_minibatch,
-            target_kl=self.ppo_target_kl if self.ppo_target_kl > 0 else None,
-            entropy_coef=self.entropy_coef, max_grad_norm=self.ppo_max_grad_norm,
-        )  # fmt: skip
+        """The PPO step's settings (``optimizer = ppo``): the ``ppo`` section as a
+        :class:`PPOConfig` but its learning rate (``ppo_lr``, the optimiser's own argument),
+        with the shared ``entropy_coef``; ``ppo_target_kl`` 0 is None (never stop early)."""
+        section = self.section("ppo")
+        del section["lr"]
+        target_kl = section.pop("target_kl")
+        return PPOConfig(**section, target_kl=target_kl if target_kl > 0 else None, entropy_coef=self.entropy_coef)
 
     @property
     def uses_negative(self) -> bool:

@@ -16,6 +16,7 @@ from mixgail.envs.make import canonical_env_id, resolve_env_id
 from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
 from mixgail.evaluation import EVAL_SEED
+from mixgail.trainers.sections import OPTIMIZER_SECTIONS
 
 ALGOS = ("ppo", "trpo")
 
@@ -132,14 +133,15 @@ class ExpertConfig:
     def for_env(cls, env: str, **overrides: Any) -> ExpertConfig:
         """The defaults, then the env's preset (its profile's ``expert_preset``), then ``overrides``.
 
-        ``overrides`` are field names; ``ppo`` / ``trpo`` accept dicts of their fields, which
-        update the preset's values rather than replacing them.
+        ``overrides`` are field names; the optimisers' sections ``ppo`` / ``trpo``
+        (:data:`~mixgail.trainers.sections.OPTIMIZER_SECTIONS`) accept dicts of their fields,
+        which update the preset's values rather than replacing them.
         """
         data = asdict(cls(env=env))
         preset = env_profile(canonical_env_id(env)).expert_preset or {}
         for source in (preset, overrides):
             for key, value in source.items():
-                if key in ("ppo", "trpo") and isinstance(value, dict):
+                if key in OPTIMIZER_SECTIONS and isinstance(value, dict):
                     data[key].update(value)
                 else:
                     data[key] = value
