@@ -26,7 +26,7 @@ CoR (``--set cor_method=knn``).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from mixgail.envs.profiles import ProfileTable, env_profile
@@ -176,6 +176,13 @@ def is_offline(algo: str) -> bool:
 def offline_label(algo: str) -> str:
     """The label of offline method ``algo``'s column (:data:`OFFLINE_LABELS`, else the algo)."""
     return OFFLINE_LABELS.get(algo, algo)
+
+
+def offline_fields(algo: str) -> set[str]:
+    """The config fields of offline method ``algo`` (the settings its runs read)."""
+    from mixgail.trainers.offline_methods import OFFLINE_METHODS
+
+    return {f.name for f in fields(OFFLINE_METHODS[algo].config)}
 
 
 def method_roles(algo: str) -> tuple[str, ...]:
@@ -387,9 +394,6 @@ def check_offline_settings(preset: Preset, keys: Sequence[str]) -> None:
     Raises:
         MixgailError: the key, the columns and what to do instead.
     """
-    import dataclasses
-
-    from mixgail.trainers.config import AdversarialConfig, UNUSED_FIELDS
     from mixgail.trainers.offline_methods import OFFLINE_METHODS
 
     offline = offline_columns(preset)
@@ -397,8 +401,7 @@ def check_offline_settings(preset: Preset, keys: Sequence[str]) -> None:
         return
     names = ", ".join(m.label for m in offline)
     for key in keys:
-        lacking = [m.label for m in offline
-                   if key not in {f.name for f in dataclasses.fields(OFFLINE_METHODS[m.algo].config)}]
+        lacking = [m.label for m in offline if key not in offline_fields(m.algo)]
         if lacking:
             raise MixgailError(f"--set {key}: {', '.join(lacking)} (offline, 0 env steps to learn) do not read it; "
                                "leave them out with --methods, or drop the --set")
@@ -406,8 +409,9 @@ def check_offline_settings(preset: Preset, keys: Sequence[str]) -> None:
             raise MixgailError(f"--set {key}: counted in env steps by the online columns and in gradient steps by "
                                f"{names}; give --steps / --grad-steps, or leave one kind out with --methods")
         values = {repr(getattr(OFFLINE_METHODS[m.algo].config(), key)) for m in offline}
-        values |= {repr(getattr(AdversarialConfig(**{**m.overrides, "algo": m.algo}), key))
-                   for m in online_part(preset).methods if key not in UNUSED_FIELDS.get(m.algo, ())}
+        if key in {f.name for f in fields(AdversarialConfig)}:  # else --set refuses it as unknown
+            values |= {repr(getattr(AdversarialConfig(**{**m.overrides, "algo": m.algo}), key))
+                       for m in online_part(preset).methods if key not in UNUSED_FIELDS.get(m.algo, ())}
         if len(values) > 1:
             raise MixgailError(f"--set {key}: the preset's methods differ in it (their defaults), so one value "
                                "for all would erase the comparison")

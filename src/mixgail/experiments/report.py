@@ -330,13 +330,13 @@ def _is_expert_run(config_path: Path) -> bool:
 _RATIO_LABEL = re.compile(r"(\d+):(\d+)")
 
 
-def _column_key(label: str, algo: str) -> tuple:
+def _column_key(label: str, algo: str, offline: bool = False) -> tuple:
     """Where a method's column goes: GAIL first, then Table II's expert:negative ratios in the
     paper's order (the larger expert share first: 8:2, 7:3, 5:5), then the rest by label, the
-    offline methods' columns after the online ones."""
+    ``offline`` columns (runs over gradient steps) after the online ones."""
     ratio = _RATIO_LABEL.match(label)
     share = -int(ratio[1]) / (int(ratio[1]) + int(ratio[2])) if ratio and int(ratio[1]) + int(ratio[2]) else 0.0
-    return (algo != "gail", is_offline(algo), ratio is None, share, label)
+    return (algo != "gail", offline, ratio is None, share, label)
 
 
 def _fmt_steps(t: float | None, budget: float) -> str:
@@ -403,7 +403,8 @@ def build_report(root: str | Path, threshold: float = THRESHOLD, baseline: str |
     by_label: dict[str, list[Run]] = defaultdict(list)
     for run in _distinct_labels(runs, root):
         by_label[run.label].append(run)
-    order = sorted(by_label, key=lambda lab: _column_key(lab, by_label[lab][0].algo))
+    order = sorted(by_label, key=lambda lab: _column_key(lab, by_label[lab][0].algo,
+                                                         by_label[lab][0].unit == GRADIENT_STEPS))
     summaries = [
         summarise_method(lab, [(r.steps, r.scaled) for r in sorted(by_label[lab], key=lambda r: r.seed)], threshold)
         for lab in order

@@ -37,7 +37,7 @@ from mixgail.experiments.datasets import (
     resolve_negative_source,
 )
 from mixgail.experiments.budget import size_budget
-from mixgail.experiments.presets import TASK_SIZED, MethodSpec, Preset, is_offline, method_roles
+from mixgail.experiments.presets import TASK_SIZED, MethodSpec, Preset, is_offline, method_roles, offline_fields
 from mixgail.experiments.searches import SearchEntry, column_entries, merge_ledger
 from mixgail.experiments.stage import DEV, Draw, check_stage, claim_stage
 from mixgail.experiments.report import Report, write_report
@@ -71,17 +71,21 @@ def pool_key(preset: Preset, method: MethodSpec) -> DataKey:
 
 
 def role_keys(preset: Preset, method: MethodSpec) -> dict[str, DataKey]:
-    """{dataset role: key} for every role ``method``'s algo takes (an ``unlabelled`` role gets
-    the pool of its expert and negative sets)."""
+    """{dataset role: key} for the roles ``method``'s algo takes (an ``unlabelled`` role gets the
+    pool of its expert and negative sets).
+
+    Raises:
+        MixgailError: a column that takes a pool has no negative pairs.
+    """
     keys = {"expert": ("expert", method.expert_pairs), "unlabelled": pool_key(preset, method)}
     if method.negative_pairs:
         keys["negative"] = negative_key(preset, method)
     roles = method_roles(method.algo)
-    missing = [role for role in roles if role not in keys]
-    if missing or ("unlabelled" in roles and not method.negative_pairs):
-        raise MixgailError(f"{method.label}: {method.algo} takes {', '.join(roles)}, and the column has no "
-                           "negative pairs")
-    return {role: keys[role] for role in roles}
+    if "unlabelled" in roles and not method.negative_pairs:
+        raise MixgailError(f"{method.label}: {method.algo} takes a pool (unlabelled), and the column has no "
+                           "negative pairs to mix into it")
+    # A negative role without negative pairs is left to the run's config, which refuses it as before.
+    return {role: keys[role] for role in roles if role in keys}
 
 
 def data_path(out: Path, key: DataKey) -> Path:
@@ -191,12 +195,9 @@ def offline_spec(preset: Preset, method: MethodSpec, seed: int, out: Path, data:
     gradient-step budget (``Preset.grad_steps``; None: the config's own) and a dataset per role;
     of ``overrides`` only the keys its config has (the command line refuses the others,
     :func:`mixgail.experiments.presets.check_offline_settings`). Its kind is its algo."""
-    import dataclasses
-
     from mixgail.trainers.offline_methods import OFFLINE_METHODS
 
-    config_type = OFFLINE_METHODS[method.algo].config
-    names = {f.name for f in dataclasses.fields(config_type)}
+    config_type, names = OFFLINE_METHODS[method.algo].config, offline_fields(method.algo)
     fields: dict[str, Any] = {k: v for k, v in {**method.overrides, **(overrides or {})}.items() if k in names}
     fields.update(stage_fields, env=preset.env, seed=seed, env_kwargs=dict(preset.env_kwargs),
                   **{role: str(data[key]) for role, key in role_keys(preset, method).items()})
@@ -273,11 +274,16 @@ def record_searches(preset: Preset, seeds: int, out: Path, overrides: dict[str, 
     columns = {m.label: column_entries(m.algo, fixed={*m.overrides, *overrides}, tuned=m.search)
                for m in preset.methods}
     variants = []
-    if overrides:
-        settings = ", ".join(f"{k}={v}" for k, v in sorted(overrides.items()))
-        variants = [SearchEntry("variant", f"{m.label} with {settings}", 1, seeds, preset.steps, (preset.env,),
-                                str(out / m.slug), tuple(sorted(overrides))) for m in preset.methods]
+    for m in preset.methods if overrides else ():
+        # An offline column reads only its config's keys and spends no env step on a candidate.
+        read = {k: v for k, v in overrides.items() if not is_offline(m.algo) or k in offline_fields(m.algo)}
+        if read:
+            settings = ", ".join(f"{k}={v}" for k, v in sorted(read.items()))
+            variants.append(SearchEntry("variant", f"{m.label} with {settings}", 1, seeds,
+                                        0 if is_offline(m.algo) else preset.steps, (preset.env,), str(out / m.slug),
+                                        tuple(sorted(read))))
     merge_ledger(out, columns, variants)
+
 
 
 def run_experiment(
