@@ -90,3 +90,31 @@ def test_short_ppo_run_improves_on_the_true_reward(tmp_path):
     after = evaluate("Pendulum-v1", Policy.load(final), range(123, 131))["return_mean"]
     # an untrained policy scores about -1100; these 40k steps reach about -210 (seed 0)
     assert after > before + 500 and after > -400, (before, after)
+
+
+def test_the_trainer_runs_the_optimisers_registry_entry(monkeypatch, tmp_path):
+    """Issue 30 item 2: ExpertTrainer names no optimiser; the config's picks an OPTIMIZERS entry
+    (the adversarial runs' registry) whose make_expert builds the update it runs."""
+    import dataclasses
+
+    from mixgail.trainers import optimizers
+    from mixgail.trainers.expert_updates import TRPOExpertUpdate
+    from mixgail.trainers.rl import ExpertTrainer
+
+    calls: list[int] = []
+
+    class Counted(TRPOExpertUpdate):
+        def step(self, *args, **kw):
+            calls.append(args[-1])
+            return super().step(*args, **kw)
+
+    entry = dataclasses.replace(optimizers.OPTIMIZERS["trpo"], make_expert=Counted)
+    monkeypatch.setitem(optimizers.OPTIMIZERS, "trpo", entry)
+    trainer = ExpertTrainer(tiny("trpo", steps=512))
+    try:
+        assert isinstance(trainer.update, Counted)
+        trainer.iterate()
+        trainer.iterate()
+    finally:
+        trainer.close()
+    assert calls == [256, 512]  # env steps done, the batch's included

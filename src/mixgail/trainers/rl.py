@@ -1,8 +1,10 @@
 """The expert trainer: PPO or TRPO on the env's true reward.
 
 One iteration (:meth:`ExpertTrainer.iterate`) reads top to bottom: rollout -> reward (true
-``env`` reward, scaled) -> advantages (GAE per critic head) -> policy step (PPO or TRPO) ->
-critic fit (TRPO). Evaluation, checkpoints and the log are the run driver's
+``env`` reward, scaled) -> advantages (GAE per critic head) -> the optimiser's update (PPO:
+actor and critic jointly; TRPO: policy step, then critic fit), built by the optimiser's
+``OPTIMIZERS`` entry (:mod:`mixgail.trainers.optimizers`, the adversarial runs' registry too;
+:mod:`mixgail.trainers.expert_updates`), so nothing here names an optimiser. Evaluation, checkpoints and the log are the run driver's
 (:mod:`mixgail.trainers.driver`). The per-iteration helpers live in
 :mod:`mixgail.trainers.common`, shared with the adversarial trainers. The settings,
 :class:`ExpertConfig`, live in :mod:`mixgail.trainers.rl_config` (free of torch, for the
@@ -27,9 +29,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from mixgail.algos.critic_fit import fit_critic
-from mixgail.algos.ppo import PPOBatch, ppo_update
-from mixgail.algos.trpo import trpo_step
 from mixgail.data.buffer import RolloutBatch
 from mixgail.envs.make import resolve_env_id
 from mixgail.evaluation import EvalProtocol
@@ -51,6 +50,7 @@ from mixgail.trainers.driver import (
     StateParts,
     train_or_resume,
 )
+from mixgail.trainers.optimizers import make_expert_update
 from mixgail.trainers.rl_config import ExpertConfig
 from mixgail.trainers.rollouts import OwnEnv
 
@@ -112,12 +112,9 @@ class ExpertTrainer(ConfigLearner):
         self.critic = MultiHeadCritic(
             self.policy.obs_dim, ["env"], config.hidden, activation_by_name(config.activation)
         )
-        if config.algo == "ppo":
-            params = list(self.policy.actor.parameters()) + list(self.critic.parameters())
-            self.optimizer: torch.optim.Optimizer = torch.optim.Adam(params, lr=config.lr, eps=1e-5)
-        else:
-            self.optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
         self.shuffle_gen = torch.Generator().manual_seed(config.seed + 1)
+        # PPO's joint Adam or TRPO's critic Adam (state.pt's "optimizer"), the minibatches from shuffle_gen.
+        self.update = make_expert_update(config, self.policy.actor, self.critic, self.shuffle_gen)
         self.return_scaler = ReturnScaler(config.num_envs, config.gamma)
         self.iteration = 0
         self.env_steps = 0
@@ -150,7 +147,7 @@ class ExpertTrainer(ConfigLearner):
         return stats
 
     def _policy_step(self, batch: RolloutBatch) -> dict[str, float]:
-        """Rewards -> advantages -> policy step (-> critic fit); returns the stats."""
+        """Rewards -> advantages -> the optimiser's update; returns the stats."""
         config = self.config
         inputs = policy_inputs(self.policy, batch)
         train_reward = batch.rewards["env"] * np.float32(config.reward_scale)
@@ -162,27 +159,8 @@ class ExpertTrainer(ConfigLearner):
         )
         adv = torch.from_numpy(advantages["env"].reshape(-1))
         ret = {"env": torch.from_numpy(returns["env"].reshape(-1))}
-        if config.algo == "ppo":
-            if config.anneal_lr:
-                for group in self.optimizer.param_groups:
-                    group["lr"] = config.lr * max(0.0, 1.0 - self.env_steps / config.steps)
-            ppo_batch = PPOBatch(
-                obs_norm=inputs.obs_norm,
-                actions=inputs.actions,
-                old_log_probs=inputs.old_log_probs,
-                advantages=adv,
-                returns=ret,
-                old_values={"env": torch.from_numpy(values["env"].reshape(-1))},
-            )
-            return ppo_update(self.policy.actor, self.critic, self.optimizer, ppo_batch, config.ppo,
-                              generator=self.shuffle_gen)
-        stats = trpo_step(self.policy.actor, inputs.obs_norm, inputs.actions, adv,
-                          inputs.old_log_probs, config.trpo)
-        stats.update(
-            fit_critic(self.critic, inputs.obs_norm, ret, self.optimizer, config.critic_epochs,
-                       config.critic_minibatch, generator=self.shuffle_gen)
-        )
-        return stats
+        old_values = {"env": torch.from_numpy(values["env"].reshape(-1))}
+        return self.update.step(inputs, adv, ret, old_values, self.env_steps)
 
     # ------------------------------------------------------------------ the driver's view
     @property
@@ -229,7 +207,7 @@ class ExpertTrainer(ConfigLearner):
             StateParts()
             .add("policy", _PolicyEntry(self.policy))
             .add("critic", self.critic)
-            .add("optimizer", self.optimizer)
+            .add("optimizer", self.update.optimizer)
             .add("return_scaler", self.return_scaler)
             .add("shuffle_generator", GeneratorState(self.shuffle_gen))
             .merge(Attributes(self, iteration=int, env_steps=int))

@@ -16,9 +16,11 @@ from mixgail.envs.make import canonical_env_id, resolve_env_id
 from mixgail.envs.profiles import ProfileTable, env_profile
 from mixgail.errors import MixgailError
 from mixgail.evaluation import EVAL_SEED
+from mixgail.trainers.optimizers import OPTIMIZERS
 from mixgail.trainers.sections import OPTIMIZER_SECTIONS
 
-ALGOS = ("ppo", "trpo")
+ALGOS = tuple(OPTIMIZERS)
+"""What ``algo`` (``--optimizer``) takes: the policy optimisers of :data:`mixgail.trainers.optimizers.OPTIMIZERS`."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,7 @@ class ExpertConfig:
         """Raise MixgailError (one line, naming the option) for invalid values (before anything
         is written)."""
         if self.algo not in ALGOS:
-            raise MixgailError(f"unknown {_option('algo')} {self.algo!r}; choose ppo or trpo")
+            raise MixgailError(f"unknown {_option('algo')} {self.algo!r}; choose {' or '.join(sorted(ALGOS))}")
         for name, kind, low, inclusive, high in (
             ("steps", int, 0, False, None), ("num_envs", int, 1, True, None), ("rollout_steps", int, 1, True, None),
             ("eval_episodes", int, 1, True, None), ("torch_threads", int, 1, True, None),
