@@ -98,11 +98,12 @@ def test_an_alias_sets_the_same_field_and_not_twice(parsed, monkeypatch, capsys)
     seen: list = []
     monkeypatch.setattr(rl, "_train", lambda config, *args, **kw: seen.append(config))
     monkeypatch.setattr(rl, "claim_output", lambda *a, **kw: _Nothing())
-    assert main(["expert", "--env", "Pendulum-v1", "--steps", "64", "--out", "o", "--algo", "trpo", "--max-kl", "0.02",
-                 "--ppo-clip", "0.1", "--ppo-minibatch", "32", "--damping", "0.2", "--lr", "1e-3"]) == 0  # fmt: skip
-    (config,) = seen
-    assert (config.algo, config.trpo.max_kl, config.trpo.damping) == ("trpo", 0.02, 0.2)
-    assert (config.ppo.clip_range, config.ppo.minibatch_size, config.lr) == (0.1, 32, 1e-3)
+    expert = ["expert", "--env", "Pendulum-v1", "--steps", "64", "--out", "o"]
+    assert main([*expert, "--algo", "trpo", "--max-kl", "0.02", "--damping", "0.2"]) == 0
+    assert main([*expert, "--ppo-clip", "0.1", "--ppo-minibatch", "32", "--lr", "1e-3"]) == 0
+    trpo, ppo = seen
+    assert (trpo.algo, trpo.trpo.max_kl, trpo.trpo.damping) == ("trpo", 0.02, 0.2)
+    assert (ppo.algo, ppo.ppo.clip_range, ppo.ppo.minibatch_size, ppo.lr) == ("ppo", 0.1, 32, 1e-3)
 
 
 @pytest.mark.parametrize("cls", [AdversarialConfig, *(method.config for method in OFFLINE_METHODS.values())])
@@ -208,11 +209,12 @@ def test_expert_options_reach_the_config(monkeypatch) -> None:
     monkeypatch.setattr(rl, "_train", lambda config, *args, **kw: seen.append(config))
     monkeypatch.setattr(rl, "claim_output", lambda *a, **kw: _Nothing())
     assert main(["expert", "--env", "Pendulum-v1", "--steps", "64", "--out", "o", "--ppo-clip-range", "0.1",
-                 "--ppo-target-kl", "none", "--trpo-max-kl", "0.02", "--hidden", "32,32", "--no-anneal-lr",
-                 "--threads", "2"]) == 0  # fmt: skip
-    (config,) = seen
+                 "--ppo-target-kl", "none", "--hidden", "32,32", "--no-anneal-lr", "--threads", "2"]) == 0  # fmt: skip
+    assert main(["expert", "--env", "Pendulum-v1", "--steps", "64", "--out", "o", "--optimizer", "trpo",
+                 "--trpo-max-kl", "0.02"]) == 0  # fmt: skip
+    config, trpo = seen
     preset = ExpertConfig.for_env("Pendulum-v1")
-    assert (config.ppo.clip_range, config.ppo.target_kl, config.trpo.max_kl) == (0.1, None, 0.02)
+    assert (config.ppo.clip_range, config.ppo.target_kl, trpo.trpo.max_kl) == (0.1, None, 0.02)
     assert (config.hidden, config.anneal_lr, config.torch_threads) == ((32, 32), False, 2)
     assert (config.gamma, config.ppo.epochs) == (preset.gamma, preset.ppo.epochs)  # not given: the env's preset
 
@@ -223,6 +225,18 @@ class _Nothing:
 
     def __exit__(self, *exc: object) -> None:
         return None
+
+
+def test_expert_refuses_the_other_optimisers_settings(tmp_path: Path, capsys) -> None:
+    """As `mixgail train` does (issue 30 item 2): one line naming the optimiser and what it reads."""
+    assert main(["expert", "--env", "Pendulum-v1", "--steps", "64", "--out", str(tmp_path / "r"), "--optimizer",
+                 "trpo", "--ppo-clip", "0.3"]) == 1  # fmt: skip
+    assert capsys.readouterr().err.strip() == (
+        "error: --ppo-clip-range does not apply to --optimizer trpo, which reads --trpo-max-kl, --trpo-damping, "
+        "--trpo-cg-iters, --trpo-backtrack-iters, --trpo-backtrack-coef, --trpo-entropy-coef, "
+        "--trpo-fisher-fraction, --trpo-normalize-advantages; it is a setting of --optimizer ppo (choose it, or "
+        "leave --ppo-clip-range out)")
+    assert not (tmp_path / "r").exists()
 
 
 def test_expert_bad_nested_value_is_one_line(tmp_path: Path, capsys) -> None:

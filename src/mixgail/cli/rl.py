@@ -7,6 +7,7 @@ given keeps the env's preset, else the config's default.
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ from mixgail.cli.console import (
     report_interrupt,
 )
 from mixgail.cli.options import config_command, config_options, settings_dict
+from mixgail.config_fields import nested_option_name, option_name
 from mixgail.errors import MixgailError
 from mixgail.outputs import claim_output
 from mixgail.progress import console_progress
@@ -62,6 +64,7 @@ def expert(
     resolve_env_id(given["env"])  # unknown env: fail before touching --out
     config = ExpertConfig.for_env(given.pop("env"), **given)  # defaults < the env's preset < the options
     config.validate()
+    _refuse_other_sections(config.algo, given)
     with claim_output(out, "run", force=force, resume=resume, checkpoint="state.pt"):
         _train(config, out, resume, config.steps, quiet, given=given)
 
@@ -98,6 +101,21 @@ def _train(config: ExpertConfig, out: Path, resume: bool, steps: int, quiet: boo
         typer.echo(finished_message(out, done, steps) if file_stamp(policy) != before else nothing_to_do(out, done, steps))
         return
     typer.echo(f"wrote {policy_path}")
+
+
+def _refuse_other_sections(optimizer: str, given: dict[str, Any]) -> None:
+    """A setting of another optimiser's section given on the command line (``--ppo-clip-range``
+    with ``--optimizer trpo``) is refused as ``mixgail train`` refuses it. Only what the command
+    line gives: an env's preset may set either section."""
+    from mixgail.trainers.sections import OPTIMIZER_SECTIONS
+
+    choose = option_name(ExpertConfig, "algo")
+    for section in OPTIMIZER_SECTIONS:
+        if section != optimizer and given.get(section):
+            option = nested_option_name(section, next(iter(given[section])))
+            takes = ", ".join(nested_option_name(optimizer, f.name) for f in fields(getattr(ExpertConfig(), optimizer)))
+            raise MixgailError(f"{option} does not apply to {choose} {optimizer}, which reads {takes}; it is a "
+                               f"setting of {choose} {section} (choose it, or leave {option} out)")
 
 
 def _check_given(saved: ExpertConfig, given: dict[str, Any], path: Path) -> None:
