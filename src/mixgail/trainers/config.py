@@ -227,26 +227,26 @@ class AdversarialConfig:
     optimizer: str = "trpo"
     """Policy optimiser: trpo (the paper's) | ppo; the other's settings must stay at their
     defaults."""
-    max_kl: float = field(default=0.01, metadata=field_metadata('max_kl'))
+    max_kl: float = field(default=0.01, metadata=field_metadata("max_kl"))
     """TRPO KL bound delta."""
-    damping: float = field(default=0.1, metadata=field_metadata('damping'))
+    damping: float = field(default=0.1, metadata=field_metadata("damping"))
     """TRPO Fisher damping."""
-    fisher_fraction: float = field(default=0.2, metadata=field_metadata('fisher_fraction'))
+    fisher_fraction: float = field(default=0.2, metadata=field_metadata("fisher_fraction"))
     """Fraction of the batch used for TRPO's Fisher-vector products (the gradient and the
     line search use all of it); 0.2 is the usual subsampling and 5x cheaper per CG step."""
     entropy_coef: float = 0.0
     """Entropy bonus lambda (TRPO and PPO)."""
-    ppo_lr: float = field(default=3e-4, metadata=field_metadata('ppo_lr'))
+    ppo_lr: float = field(default=3e-4, metadata=field_metadata("ppo_lr"))
     """PPO: Adam learning rate of the actor (constant)."""
-    ppo_epochs: int = field(default=10, metadata=field_metadata('ppo_epochs'))
+    ppo_epochs: int = field(default=10, metadata=field_metadata("ppo_epochs"))
     """PPO: passes over the batch per policy step."""
-    ppo_minibatch: int = field(default=256, metadata=field_metadata('ppo_minibatch'))
+    ppo_minibatch: int = field(default=256, metadata=field_metadata("ppo_minibatch"))
     """PPO: rows per gradient step."""
-    ppo_clip: float = field(default=0.2, metadata=field_metadata('ppo_clip'))
+    ppo_clip: float = field(default=0.2, metadata=field_metadata("ppo_clip"))
     """PPO: clip the probability ratio to [1 - clip, 1 + clip]."""
-    ppo_target_kl: float = field(default=0.05, metadata=field_metadata('ppo_target_kl'))
+    ppo_target_kl: float = field(default=0.05, metadata=field_metadata("ppo_target_kl"))
     """PPO: stop a policy step once a minibatch's approximate KL exceeds this (0: never)."""
-    ppo_max_grad_norm: float = field(default=0.5, metadata=field_metadata('ppo_max_grad_norm'))
+    ppo_max_grad_norm: float = field(default=0.5, metadata=field_metadata("ppo_max_grad_norm"))
     """PPO: clip the gradient norm of each step."""
     eval_every: int = 10_000
     """Evaluate on the true reward every this many env steps (never used for training)."""
