@@ -89,7 +89,8 @@ def test_the_offline_columns_are_read_over_gradient_steps_and_state_zero_env_ste
     assert run.label == "DWBC" and run.unit == GRADIENT_STEPS and list(run.steps) == [0.0, 64.0]
     text = render_markdown(build_report(out))
     assert "| Training budget | 256 env steps | " in text and "64 gradient steps, 0 env steps |" in text
-    assert "BC vs GAIL: hitting-time ratio (median / median) n/a (BC counts gradient steps, GAIL env steps)" in text
+    assert "- BC vs GAIL: hitting-time ratio (median / median) n/a (BC counts gradient steps, GAIL env steps)\n" in text
+    assert "| BC vs GAIL | 0.00 [no CI: one seed] | n/a (gradient steps vs env steps) |" in text  # no AUC across units
     ledger = json.loads((out / "search.json").read_text())["columns"]
     assert all(ledger[label]["env_steps"] == 0 for label in ("2IWIL", "IC-GAIL", "BC", "DWBC", "SafeDICE"))
     assert "| BC | 0 | none |" in text  # each column's search budget, in the table

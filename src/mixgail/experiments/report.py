@@ -452,7 +452,8 @@ def build_report(root: str | Path, threshold: float = THRESHOLD, baseline: str |
                     "poi_final": probability_of_improvement_estimate(
                         [r.final for r in by_label[s.label]], [r.final for r in by_label[base.label]]
                     ),
-                    "poi_auc": probability_of_improvement_estimate(
+                    # An AUC over gradient steps is not one over env steps: none across the units.
+                    "poi_auc": None if units[0] != units[1] else probability_of_improvement_estimate(
                         [r.auc for r in by_label[s.label]], [r.auc for r in by_label[base.label]]
                     ),
                 }
@@ -472,6 +473,12 @@ def _bound(median: float, baseline_median: float) -> str:
     if math.isinf(median):
         return ">="
     return ""
+
+
+def _auc_cell(c: dict) -> str:
+    """The probability of improvement on the AUC, or why there is none (the two columns' AUCs are
+    over different units: gradient steps and env steps)."""
+    return c["poi_auc"].text(2) if c["poi_auc"] is not None else f"n/a ({c['units'][0]} vs {c['units'][1]})"
 
 
 def _ratio_text(c: dict) -> str:
@@ -550,21 +557,19 @@ def render_markdown(report: Report, threshold: float = THRESHOLD) -> str:
         ]
         if report.ledger is None:
             for c in report.comparisons:
-                out.append(f"| {c['method']} vs {c['baseline']} | {c['poi_final'].text(2)} | {c['poi_auc'].text(2)} |")
+                out.append(f"| {c['method']} vs {c['baseline']} | {c['poi_final'].text(2)} | {_auc_cell(c)} |")
         else:
             out[-2:] = ["| method vs baseline | on the final score | on the AUC | search budgets (env steps) |",
                         "|---|---|---|---|"]
             for c in report.comparisons:
-                out.append(f"| {c['method']} vs {c['baseline']} | {c['poi_final'].text(2)} | {c['poi_auc'].text(2)} "
+                out.append(f"| {c['method']} vs {c['baseline']} | {c['poi_final'].text(2)} | {_auc_cell(c)} "
                            f"| {_budget_cell(report, c['method'], c['baseline'])} |")
             out += _search_lines(report)
         out += ["", "## Hitting times", "",
                 "Comparisons with the GAIL baseline (per-seed hitting times; < 1 means faster than GAIL):", ""]
         for c in report.comparisons:
-            out.append(
-                f"- {c['method']} vs {c['baseline']}: hitting-time ratio (median / median) "
-                f"{_ratio_text(c)}; P({c['method']} hits before {c['baseline']}) = {c['p_beats']:.2f}"
-            )
+            beats = "" if "units" in c else f"; P({c['method']} hits before {c['baseline']}) = {c['p_beats']:.2f}"
+            out.append(f"- {c['method']} vs {c['baseline']}: hitting-time ratio (median / median) {_ratio_text(c)}{beats}")
     out += _peak_and_final(report)
     if report.warnings:
         out += ["", "Runs left out:", ""] + [f"- {w}" for w in report.warnings]

@@ -43,7 +43,7 @@ from mixgail.experiments.stage import DEV, Draw, check_stage, claim_stage
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
 from mixgail.experiments.twins import fill_twins, split_twins
-from mixgail.trainers.config import LEGACY_DEFAULTS, AdversarialConfig
+from mixgail.trainers.config import LEGACY_DEFAULTS, UNUSED_FIELDS, AdversarialConfig
 
 RECORDED_ONLY = ("eval_seeds", "score_reference")
 """config.json keys that a run derives from its config and data, not settings of the preset."""
@@ -175,7 +175,11 @@ def make_specs(
             continue
         for seed in draw.train_seeds(seeds):
             defaults = env_profile(preset.env).train_defaults or {}
-            fields: dict[str, Any] = {**defaults, **method.overrides, **(overrides or {})}
+            # A --set key the method does not read is not its setting (GAIL reads no eta): left out,
+            # as config.json always left it, rather than refused as another method's.
+            unread = UNUSED_FIELDS.get(method.algo, ())
+            given = {k: v for k, v in (overrides or {}).items() if k not in unread}
+            fields: dict[str, Any] = {**defaults, **method.overrides, **given}
             fields.update(
                 **stage_fields, label=method.label, algo=method.algo, env=preset.env, steps=preset.steps, seed=seed,
                 env_kwargs=dict(preset.env_kwargs),
