@@ -45,8 +45,9 @@ def test_the_columns_are_every_method_at_its_defaults_on_table_one_s_data() -> N
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    """The benchmark at tiny sizes on the RC car, run once, then the same call again (about 45 s
-    in all on an idle 2-core machine, 7 runs in 2 workers; several minutes when it is loaded)."""
+    """The benchmark at tiny sizes on the RC car, run once, then the same call again: 7 runs in 2
+    workers, each a spawned interpreter (92 s for both calls on the shared 2-core machine at load
+    average 8-9, beside a sweep and other helpers' tests; not measured idle)."""
     out = tmp_path_factory.mktemp("baselines") / "exp"
     _, first = run_experiment(_tiny_preset(), 1, out, overrides=TINY, workers=2, show_progress=False,
                               log=lambda _: None)
