@@ -197,7 +197,8 @@ def experiment(
         chosen = select_methods(chosen, methods.split(","))
     check_tuned_columns(chosen)
     chosen = _offline_budget(chosen, grad_steps, stage)
-    check_offline_settings(chosen, [item.partition("=")[0].strip() for item in settings])
+    # Malformed items (no KEY=) are left to parse_settings, whose message says what --set takes.
+    check_offline_settings(chosen, [key.strip() for key, sep, _ in (i.partition("=") for i in settings) if sep])
     overrides = parse_settings(settings, online_part(chosen))
     labels = [m.label for m in chosen.methods]
     if baseline and baseline not in labels:
