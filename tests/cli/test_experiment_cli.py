@@ -60,7 +60,15 @@ def test_pairs_and_settings_reach_every_run() -> None:
             for label, n in (("expert", m.expert_pairs), ("negative", m.negative_pairs))}
     specs = make_specs(preset, 2, Path("out"), data, overrides)
     assert len(specs) == 8
-    assert all(s.config["cor_method"] == "knn" and s.config["max_kl"] == 0.02 for s in specs)
+    assert all(s.config["max_kl"] == 0.02 for s in specs)
+    # A setting a method does not read is not given to its runs (GAIL and gradient-affecting
+    # MixGAIL compute no CoR), so their run configs keep the default, what config.json always
+    # recorded for them.
+    from mixgail.trainers.config import UNUSED_FIELDS
+
+    reads = {s.config["algo"]: "cor_method" not in UNUSED_FIELDS[s.config["algo"]] for s in specs}
+    assert reads == {"gail": False, "mixgail": True, "mixgail-gradient": False}
+    assert all(s.config["cor_method"] == ("knn" if reads[s.config["algo"]] else "exact") for s in specs)
     assert {s.config["eta_schedule"] for s in specs if s.config["algo"] == "mixgail"} == {"conditional", "constant"}
 
 

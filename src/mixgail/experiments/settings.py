@@ -81,8 +81,12 @@ def typed_setting(key: str, value: object, option: str = "--set") -> object:
 
 
 def _check(preset: Preset, settings: dict[str, Any]) -> None:
-    for method in preset.methods:  # every value checked now, before anything is made
-        AdversarialConfig(**{**method.overrides, "algo": method.algo, **settings})
+    """Every value checked now, before anything is made, on each method that reads it (a run is
+    given only the settings its method reads: mixgail/experiments/runner.py ``make_specs``)."""
+    for method in preset.methods:
+        unread = UNUSED_FIELDS.get(method.algo, ())
+        AdversarialConfig(**{**method.overrides, "algo": method.algo,
+                             **{k: v for k, v in settings.items() if k not in unread}})
 
 
 def parse_settings(items: list[str], preset: Preset) -> dict[str, object]:
