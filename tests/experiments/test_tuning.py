@@ -275,3 +275,25 @@ def test_the_last_three_evaluations_can_choose_instead_of_the_auc(tuned) -> None
     assert "Criterion: the IQM mean of the last three evaluations" in text and " hold" in text
     with pytest.raises(MixgailError, match="--criterion 'best': not a criterion; known: auc, last3"):
         run_tuning(preset, {}, 1, out, overrides=TINY, points=listed, criterion="best", log=lambda line: None)
+
+
+def test_points_and_criterion_on_the_command_line(tmp_path, capsys) -> None:
+    from mixgail.experiments.settings import parse_points
+
+    preset = make_preset("matrix", ENV)
+    assert parse_points(["defaults", "policy_hidden=[32,32],max_kl=0.02", "disc_spectral_norm=true"], preset) == [
+        {}, {"policy_hidden": (32, 32), "max_kl": 0.02}, {"disc_spectral_norm": True}]
+    out = str(tmp_path / "t")
+    for args, message in [
+        (["--point", "defaults", "--criterion", "best"], "--criterion 'best': not a criterion; known: auc, last3"),
+        (["--point", "disc_spectral_norm"], "--point takes KEY=V,KEY=V,... or defaults"),
+        (["--point", "max_kl=0.01,max_kl=0.02"], "max_kl given twice"),
+        (["--point", "nothing=1"], "--point nothing: unknown setting"),
+        (["--point", "defaults", "--point", "defaults"], "--point defaults is listed twice"),
+        (["--point", "defaults", "--grid", "max_kl=0.01,0.02"], "not both"),
+        (["--point", "max_kl=-1"], "must be > 0, got -1.0"),
+    ]:
+        assert main(["tune", "matrix", *args, "--out", out]) == 1, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ") and message in err[0], (args, err)
+        assert not (tmp_path / "t").exists()

@@ -251,6 +251,8 @@ def tune(
     preset: str = typer.Argument(..., help="The preset whose methods are tuned: table1 | table2 | table3 | matrix."),
     grid: list[str] = typer.Option([], "--grid", help="KEY=V1,V2,...: values to try for a training setting (e.g. max_kl=0.005,0.01,0.02); repeatable, the search is their full product."),
     grid_for: list[str] = typer.Option([], "--grid-for", help="LABEL:KEY=V1,V2,...: a search key of one method only (e.g. MixGAIL:eta_schedule=constant,conditional), beside --grid; every method must get as many grid points."),
+    point: list[str] = typer.Option([], "--point", help="KEY=V,KEY=V,... or defaults: one shared point, instead of --grid's product; repeatable (e.g. a one-at-a-time screen: --point defaults --point disc_spectral_norm=true)."),
+    criterion: str = typer.Option("auc", "--criterion", help="What chooses each method's point: auc (IQM area under the curve) | last3 (IQM mean of each run's last three evaluations: what it kept)."),
     envs: list[str] = typer.Option(["mixgail/RCCar-v0"], "--env", help="Env id; repeat it to tune on several dev envs at once (each point ranked by the mean of the envs' IQM AUCs)."),
     methods: str = typer.Option("", "--methods", help="LABEL,...: tune only these methods of the preset (e.g. GAIL,MixGAIL)."),
     seeds: int = typer.Option(3, "--seeds", help="Seeds per method and grid point."),
@@ -272,8 +274,8 @@ def tune(
     from mixgail.envs.make import resolve_env_id
     from mixgail.errors import MixgailError
     from mixgail.experiments.presets import make_preset
-    from mixgail.experiments.settings import parse_method_grids
-    from mixgail.experiments.tuning import TUNING_FILE, check_grid, method_spaces, run_tuning
+    from mixgail.experiments.settings import parse_method_grids, parse_points
+    from mixgail.experiments.tuning import TUNING_FILE, check_criterion, check_grid, method_spaces, run_tuning
     from mixgail.outputs import check_output, claim_output
 
     _check_sweep_options(seeds, steps, backend, pairs)
@@ -298,18 +300,20 @@ def tune(
 
         per_env = [select_methods(p, methods.split(",")) for p in per_env]
     chosen = per_env[0]
+    check_criterion(criterion)
     searched = parse_grid(grid, chosen)
+    listed = parse_points(point, chosen) if point else None
     own = parse_method_grids(grid_for, chosen)
-    if not searched and not own:
-        raise MixgailError("give at least one --grid KEY=V1,V2,... (or --grid-for LABEL:KEY=V1,V2,...)")
+    if not searched and not own and listed is None:
+        raise MixgailError("give at least one --grid KEY=V1,V2,... (or --grid-for LABEL:KEY=V1,V2,..., or --point)")
     overrides = parse_settings(settings, chosen)
-    if searched:
-        check_grid(chosen, searched, overrides)
-    method_spaces(chosen, searched, own)  # unequal budgets are refused before anything is written
+    if searched or listed is not None:
+        check_grid(chosen, searched, overrides, listed)
+    method_spaces(chosen, searched, own, listed)  # unequal budgets are refused before anything is written
     with claim_output(out, "directory"):
         summary, runs = run_tuning(per_env, searched, seeds, out, overrides=overrides, backend=backend,
                                    address=address or None, workers=workers or None, show_progress=not quiet,
-                                   force=force, method_grids=own)  # fmt: skip
+                                   force=force, method_grids=own, points=listed, criterion=criterion)  # fmt: skip
     typer.echo((out / "tuning.md").read_text())
     typer.echo(f"wrote {out / 'tuning.md'} and {out / TUNING_FILE} (mixgail experiment {preset} --tuned {out / TUNING_FILE})")
     failed = sum(r.status == "failed" for r in runs)

@@ -132,6 +132,39 @@ def parse_grid(items: list[str], preset: Preset) -> dict[str, list[object]]:
     return grid
 
 
+def parse_points(items: list[str], preset: Preset) -> list[dict[str, object]]:
+    """``--point KEY=V,KEY=V`` items as the shared points of a search listed one by one
+    (``mixgail tune``; ``defaults``: the point that sets nothing). A value may hold commas inside
+    brackets (``policy_hidden=[32,32],max_kl=0.02``).
+
+    Raises:
+        MixgailError: as :func:`parse_settings`, and a key given twice in one point.
+    """
+    points = []
+    for item in items:
+        if item.strip() == "defaults":
+            points.append({})
+            continue
+        pairs: list[str] = []
+        for piece in item.split(","):  # a piece without "=" continues the previous value ([32,32])
+            if "=" in piece or not pairs:
+                pairs.append(piece)
+            else:
+                pairs[-1] += "," + piece
+        point: dict[str, object] = {}
+        for pair in pairs:
+            key, sep, text = pair.partition("=")
+            if not sep or not key.strip() or not text.strip():
+                raise MixgailError(f"--point takes KEY=V,KEY=V,... or defaults, got {item!r}")
+            key = _key(key, "--point", preset)
+            if key in point:
+                raise MixgailError(f"--point {item}: {key} given twice")
+            point[key] = typed_setting(key, _value(text.strip()), "--point")
+        _check(preset, point)
+        points.append(point)
+    return points
+
+
 def parse_method_grids(items: list[str], preset: Preset) -> dict[str, dict[str, list[object]]]:
     """``--grid-for LABEL:KEY=V1,V2,...`` items as {label: {key: [values]}}: one method's own
     search space (``mixgail tune``), beside the ``--grid`` every method shares. A method may
