@@ -134,3 +134,14 @@ def test_the_demo_stage_is_the_demos_own(tmp_path, capsys) -> None:
     out = tmp_path / "x"
     assert main(["experiment", "matrix", "--stage", "demo", "--out", str(out)]) == 1
     assert "--stage must be one of dev, test, got 'demo'" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_setting_no_column_reads_is_refused(tmp_path, capsys) -> None:
+    """Each column gets only the settings its method reads, so a --set no column reads would be
+    dropped without effect: it is refused instead, before anything is written."""
+    for args in (["experiment", "matrix", "--methods", "GAIL", "--set", "alpha=2"],
+                 ["tune", "matrix", "--methods", "GAIL", "--grid", "cor_offset=0,0.5"]):
+        assert main([*args, "--out", str(tmp_path / "x")]) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "no method of the preset reads it (GAIL), so it would change nothing" in err[0], err
+        assert not (tmp_path / "x").exists()

@@ -32,9 +32,13 @@ def _key(key: str, option: str, preset: Preset) -> str:
         raise MixgailError(f"{option} {key}: unknown setting; known: {known}")
     if key in SET_BY_EXPERIMENT:
         raise MixgailError(f"{option} {key}: set by {SET_BY_EXPERIMENT[key]}, not by {option}")
-    if len(values_read(preset, key)) > 1:
+    read = values_read(preset, key)
+    if len(read) > 1:
         raise MixgailError(f"{option} {key}: the preset's methods differ in it, so one value for all would "
                            f"erase the comparison")
+    if not read:
+        raise MixgailError(f"{option} {key}: no method of the preset reads it "
+                           f"({', '.join(m.label for m in preset.methods)}), so it would change nothing")
     return key
 
 
