@@ -42,6 +42,15 @@ def _key(key: str, option: str, preset: Preset) -> str:
     return key
 
 
+def _key_and_text(item: str, option: str, usage: str, preset: Preset, empty_value: bool = False) -> tuple[str, str]:
+    """``KEY=TEXT`` split and its key checked (:func:`_key`); a one-line error naming ``usage``
+    for an item that is not one (``empty_value``: ``KEY=`` is allowed)."""
+    key, sep, text = item.partition("=")
+    if not sep or not key.strip() or (not empty_value and not text.strip()):
+        raise MixgailError(f"{option} takes {usage}, got {item!r}")
+    return _key(key, option, preset), text
+
+
 def values_read(preset: Preset, key: str) -> set[str]:
     """The distinct values of ``key`` among the preset's methods that read it (a method's own
     override, else its default), as JSON. One value (Table II's ratios all decay eta; GAIL does
@@ -102,10 +111,7 @@ def parse_settings(items: list[str], preset: Preset) -> dict[str, object]:
     """
     overrides: dict[str, object] = {}
     for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise MixgailError(f"--set takes KEY=VALUE, got {item!r}")
-        key = _key(key, "--set", preset)
+        key, text = _key_and_text(item, "--set", "KEY=VALUE", preset, empty_value=True)
         overrides[key] = typed_setting(key, _value(text))
     _check(preset, overrides)
     return overrides
@@ -120,10 +126,7 @@ def parse_grid(items: list[str], preset: Preset) -> dict[str, list[object]]:
     """
     grid: dict[str, list[object]] = {}
     for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip() or not text.strip():
-            raise MixgailError(f"--grid takes KEY=V1,V2,..., got {item!r}")
-        key = _key(key, "--grid", preset)
+        key, text = _key_and_text(item, "--grid", "KEY=V1,V2,...", preset)
         if key in grid:
             raise MixgailError(f"--grid {key}: given twice; list every value in one --grid")
         try:
@@ -157,10 +160,9 @@ def parse_points(items: list[str], preset: Preset) -> list[dict[str, object]]:
                 pairs[-1] += "," + piece
         point: dict[str, object] = {}
         for pair in pairs:
-            key, sep, text = pair.partition("=")
-            if not sep or not key.strip() or not text.strip():
+            if "=" not in pair:
                 raise MixgailError(f"--point takes KEY=V,KEY=V,... or defaults, got {item!r}")
-            key = _key(key, "--point", preset)
+            key, text = _key_and_text(pair, "--point", "KEY=V,KEY=V,... or defaults", preset)
             if key in point:
                 raise MixgailError(f"--point {item}: {key} given twice")
             point[key] = typed_setting(key, _value(text.strip()), "--point")
