@@ -59,6 +59,7 @@ from mixgail.experiments.statistics import (
 )
 from mixgail.experiments.twins import TWIN_FILE
 from mixgail.trainers.factories import is_default_baseline
+from mixgail.trainers.optimizers import OPTIMIZERS
 
 _LAPS_COLUMN = "eval/progress_mean"
 """progress.csv's column of the evaluation episodes' mean distance driven, in laps (the racing
@@ -322,7 +323,7 @@ def _distinct_labels(runs: list[Run], root: Path) -> list[Run]:
 
 def _is_expert_run(config_path: Path) -> bool:
     try:
-        return json.loads(config_path.read_text()).get("algo") in ("ppo", "trpo")
+        return json.loads(config_path.read_text()).get("algo") in OPTIMIZERS  # an expert's algo is its optimiser
     except (OSError, ValueError, AttributeError):
         return False
 
@@ -331,12 +332,12 @@ _RATIO_LABEL = re.compile(r"(\d+):(\d+)")
 
 
 def _column_key(label: str, algo: str, offline: bool = False) -> tuple:
-    """Where a method's column goes: GAIL first, then Table II's expert:negative ratios in the
+    """Where a method's column goes: the default baseline's (GAIL) first, then Table II's expert:negative ratios in the
     paper's order (the larger expert share first: 8:2, 7:3, 5:5), then the rest by label, the
     ``offline`` columns (runs over gradient steps) after the online ones."""
     ratio = _RATIO_LABEL.match(label)
     share = -int(ratio[1]) / (int(ratio[1]) + int(ratio[2])) if ratio and int(ratio[1]) + int(ratio[2]) else 0.0
-    return (algo != "gail", offline, ratio is None, share, label)
+    return (not is_default_baseline(algo), offline, ratio is None, share, label)
 
 
 def _fmt_steps(t: float | None, budget: float) -> str:
