@@ -20,13 +20,20 @@ def _run(root: Path, env: str, label: str, algo: str, seed: int, curve: list[flo
     (d / "progress.csv").write_text("\n".join(rows) + "\n")
 
 
-def _experiment(root: Path, env: str, mix: float, paper: float) -> Path:
-    """5 seeds each: GAIL ends near 0.5; MixGAIL and MixGAIL (paper) end near ``mix`` / ``paper``."""
+def _experiment(root: Path, env: str, mix: float, paper: float, budgets: dict[str, int] | None = None) -> Path:
+    """5 seeds each: GAIL ends near 0.5; MixGAIL and MixGAIL (paper) end near ``mix`` / ``paper``;
+    every column's search budget 1M env steps (``budgets``: these instead, {}: none recorded)."""
+    from mixgail.experiments.searches import Ledger, SearchEntry, write_ledger
+
+    labels = ("GAIL", "MixGAIL", "MixGAIL (paper)")
     for seed in range(5):
         jitter = 0.01 * seed
         _run(root, env, "GAIL", "gail", seed, [0.0, 0.3, 0.5 + jitter])
         _run(root, env, "MixGAIL", "mixgail", seed, [0.0, mix - 0.2, mix + jitter])
         _run(root, env, "MixGAIL (paper)", "mixgail", seed, [0.0, paper - 0.2, paper + jitter])
+    budgets = {label: 1_000_000 for label in labels} if budgets is None else budgets
+    if budgets:
+        write_ledger(root, Ledger({label: [SearchEntry("tune", "grid", 1, 1, n)] for label, n in budgets.items()}))
     return root
 
 
@@ -42,6 +49,24 @@ def test_verdicts_and_the_target_count(tmp_path: Path) -> None:
     assert b.poi_auc.value == 0.0 and b.verdict == "behind"
     text = render_summary(comparisons)
     assert "on 1 of 2 envs (EnvA-v0); significantly behind GAIL on 1 (EnvB-v0)" in text
+    assert "| 1.0M vs 1.0M | ahead |" in text
+
+
+def test_a_verdict_needs_equal_recorded_search_budgets(tmp_path: Path) -> None:
+    # The same seeds as an "ahead": with the method's search 47.4M against GAIL's 7.4M, or with no
+    # search.json at all, the comparison is no verdict, and the target counts none of it.
+    unequal = _experiment(tmp_path / "u", "EnvA-v0", mix=0.95, paper=0.6,
+                          budgets={"GAIL": 7_400_000, "MixGAIL": 47_400_000, "MixGAIL (paper)": 2_400_000})
+    unrecorded = _experiment(tmp_path / "n", "EnvB-v0", mix=0.95, paper=0.6, budgets={})
+    comparisons = compare(unequal) + compare(unrecorded)
+    by = {(c.env, c.method, c.baseline): c for c in comparisons}
+    assert by[("EnvA-v0", "MixGAIL", "GAIL")].poi_auc.low == 1.0
+    assert by[("EnvA-v0", "MixGAIL", "GAIL")].verdict == "no verdict (unequal search)"
+    assert by[("EnvB-v0", "MixGAIL", "GAIL")].verdict == "no verdict (a search budget is not recorded)"
+    text = render_summary(comparisons)
+    assert "| 47.4M vs 7.4M | no verdict (unequal search) |" in text
+    assert "at equal recorded search budgets: probability of improvement on the AUC >= 0.75 with the CI above 0.5 " \
+           "on 0 of 2 envs (none)" in text
 
 
 def test_summary_command_writes_the_table_and_refuses_a_directory_as_out(tmp_path: Path, capsys) -> None:
@@ -119,3 +144,16 @@ def test_a_table_where_no_method_learned_ranks_nothing(tmp_path: Path) -> None:
     assert c.poi_auc.low == 1.0 and c.verdict == "no method learned within the budget"
     assert "**No method learned within the budget**" in render_markdown(build_report(tmp_path / "none"))
     assert "No method learned" not in render_markdown(build_report(low))
+
+
+def test_an_offline_column_gets_no_auc_comparison_with_an_online_one() -> None:
+    # The published benchmark: BC, DWBC and SafeDICE's AUCs are over gradient steps, GAIL's over
+    # env steps; their final scores still compare.
+    from mixgail.experiments.summary import UNITS_DIFFER
+
+    published = Path(__file__).parents[2] / "docs/results/baselines/Pendulum-v1"
+    by = {c.method: c for c in compare(published) if c.baseline == "GAIL"}
+    assert {m for m, c in by.items() if c.verdict == UNITS_DIFFER} == {"BC", "DWBC", "SafeDICE"}
+    assert not by["2IWIL"].verdict.startswith("n/a")
+    text = render_summary(list(by.values()))
+    assert "| Pendulum-v1 | BC vs GAIL | 3/3 vs 3/3 | 0.836 / 0.768 | n/a | " in text

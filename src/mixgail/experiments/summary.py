@@ -4,8 +4,10 @@ Each DIR is an experiment directory (``mixgail experiment ... --out DIR``) on it
 every method other than the GAIL baseline, per experiment: the seeds reaching 0.95, its IQM
 AUC, and the probability of improvement over GAIL on the AUC and on the final score with their
 95% stratified-bootstrap CIs; and, where the experiment has both, MixGAIL (the defaults) against
-MixGAIL (the paper's settings). A verdict per comparison: "ahead" when the CI's lower bound is
-above 0.5, "behind" when its upper bound is below 0.5, else "no significant difference".
+MixGAIL (the paper's settings). A verdict per comparison (:func:`comparison_verdict`): "ahead"
+when the CI's lower bound is above 0.5, "behind" when its upper bound is below 0.5, else "no
+significant difference"; it stands only where both columns' search budgets are recorded
+(``search.json``) and within 10%, some method learned, and both AUCs count the same steps.
 
 ``mixgail summary --pool DIR...`` takes a stage's experiments of several data draws (one
 directory a draw, ``--stage test --draw K``) and envs: per env, each method against the baseline
@@ -48,10 +50,45 @@ class Comparison:
     poi_final: Estimate
     learned: bool = True
     """Whether any method's seed-averaged curve in the experiment reached 0.5 of the expert."""
+    same_unit: bool = True
+    """Whether both AUCs are over the same steps (an offline column's are over gradient steps)."""
+    budgets: tuple[int | None, int | None] = (None, None)
+    """The method's and the baseline's search budgets in env steps (``search.json``; None: not
+    recorded)."""
 
     @property
     def verdict(self) -> str:
-        return poi_verdict(self.poi_auc) if self.learned else "no method learned within the budget"
+        return comparison_verdict(self.poi_auc, self.learned, self.same_unit, self.budgets)
+
+
+def comparison_verdict(poi_auc: Estimate, learned: bool, same_unit: bool,
+                       budgets: tuple[int | None, int | None]) -> str:
+    """A comparison's verdict: the protocol's rule (:func:`poi_verdict`) where it can stand, and
+    otherwise why not: AUCs over different steps, no method that learned, a search budget not
+    recorded, or budgets more than 10% apart (docs/evaluation.md, section 6)."""
+    if not same_unit:
+        return UNITS_DIFFER
+    if not learned:
+        return "no method learned within the budget"
+    if None in budgets:
+        return "no verdict (a search budget is not recorded)"
+    if unequal(list(budgets)):
+        return "no verdict (unequal search)"
+    return poi_verdict(poi_auc)
+
+
+UNITS_DIFFER = "n/a (AUC over gradient steps vs env steps; the final scores compare)"
+"""The verdict between an offline and an online column, whose AUCs are over different steps
+(mixgail/experiments/report.py gives no AUC comparison between them either)."""
+
+
+def _same_unit(*runs: list) -> bool:
+    """Whether every column's first run counts its steps in the same unit."""
+    return len({r[0].unit for r in runs}) == 1
+
+
+def _auc_cell(poi: Estimate, same_unit: bool) -> str:
+    return poi.text(2) if same_unit else "n/a"
 
 
 def poi_verdict(poi: Estimate) -> str:
@@ -86,30 +123,33 @@ def compare(directory: str | Path) -> list[Comparison]:
             auc=report.statistics[method]["auc"], baseline_auc=report.statistics[base]["auc"],
             poi_auc=probability_of_improvement_estimate([r.auc for r in runs], [r.auc for r in base_runs]),
             poi_final=probability_of_improvement_estimate([r.final for r in runs], [r.final for r in base_runs]),
-            learned=report.learned,
+            learned=report.learned, same_unit=_same_unit(runs, base_runs),
+            budgets=(report.search_budget(method), report.search_budget(base)),
         ))
     return out
 
 
 def render_summary(comparisons: list[Comparison], method: str = "MixGAIL") -> str:
-    """The table, and the target's count for ``method`` against GAIL."""
+    """The table, and the target's count for ``method`` against GAIL (where the verdict stands:
+    equal, recorded search budgets)."""
     lines = [
         "| env | method vs baseline | seeds at 0.95 | IQM AUC (method / baseline) | P(improvement), AUC | "
-        "P(improvement), final | verdict (AUC) |",
-        "|---|---|---|---|---|---|---|",
+        "P(improvement), final | search budgets | verdict (AUC) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for c in comparisons:
         lines.append(
             f"| {c.env} | {c.method} vs {c.baseline} | {c.reached}/{c.seeds} vs {c.baseline_reached}/{c.seeds} | "
-            f"{c.auc.value:.3f} / {c.baseline_auc.value:.3f} | {c.poi_auc.text(2)} | {c.poi_final.text(2)} | "
-            f"{c.verdict} |"
+            f"{c.auc.value:.3f} / {c.baseline_auc.value:.3f} | {_auc_cell(c.poi_auc, c.same_unit)} | "
+            f"{c.poi_final.text(2)} | {_budget_text(c.budgets[0])} vs {_budget_text(c.budgets[1])} | {c.verdict} |"
         )
     against_gail = [c for c in comparisons if c.method == method and not c.baseline.startswith("MixGAIL")]
-    met = [c.env for c in against_gail if c.poi_auc.value >= TARGET_POI and c.poi_auc.low > 0.5]
+    met = [c.env for c in against_gail if c.poi_auc.value >= TARGET_POI and c.verdict == "ahead"]
     behind = [c.env for c in against_gail if c.verdict == "behind"]
     lines += [
         "",
-        f"{method} vs GAIL: probability of improvement on the AUC >= {TARGET_POI} with the CI above 0.5 on "
+        f"{method} vs GAIL at equal recorded search budgets: probability of improvement on the AUC >= "
+        f"{TARGET_POI} with the CI above 0.5 on "
         f"{len(met)} of {len(against_gail)} envs ({', '.join(met) or 'none'}); significantly behind GAIL on "
         f"{len(behind)} ({', '.join(behind) or 'none'}).",
     ]
@@ -138,16 +178,12 @@ class PooledComparison:
     """The method's and the baseline's search budgets in env steps (None: not recorded)."""
     learned: bool = True
     """Whether, in some draw, any method's seed-averaged curve reached 0.5 of the expert."""
+    same_unit: bool = True
+    """Whether both AUCs are over the same steps (an offline column's are over gradient steps)."""
 
     @property
     def verdict(self) -> str:
-        if not self.learned:
-            return "no method learned within the budget"
-        if None in self.budgets:
-            return "no verdict (a search budget is not recorded)"
-        if unequal(list(self.budgets)):
-            return "no verdict (unequal search)"
-        return poi_verdict(self.poi_auc)
+        return comparison_verdict(self.poi_auc, self.learned, self.same_unit, self.budgets)
 
 
 def _draw_reports(directories: list[Path]) -> dict[str, list[tuple[Path, Report]]]:
@@ -231,6 +267,7 @@ def compare_pooled(directories: list[str | Path], baseline: str | None = None,
                 baseline=baseline, seeds=x.shape[0], reached=reached(label), baseline_reached=reached(baseline),
                 auc=iqm_estimate(x), baseline_auc=iqm_estimate(y), poi_auc=probability_of_improvement_estimate(x, y),
                 poi_final=probability_of_improvement_estimate(fx, fy), budgets=budgets, learned=learned,
+                same_unit=all(_same_unit(r.runs[label], r.runs[baseline]) for r in reports),
             ))
     return out
 
@@ -241,10 +278,13 @@ def _pooled_budget(reports: list[Report], label: str) -> int | None:
     return budgets.pop() if len(budgets) == 1 else None
 
 
+def _budget_text(budget: int | None) -> str:
+    return "not recorded" if budget is None else f"{budget / 1e6:.1f}M"
+
+
 def render_pooled(comparisons: list[PooledComparison]) -> str:
     """The pooled table: per env (its draws the strata) and per group of envs."""
-    def budget(b: int | None) -> str:
-        return "not recorded" if b is None else f"{b / 1e6:.1f}M"
+    budget = _budget_text
 
     lines = [
         "| envs | method vs baseline | draws x seeds | seeds at 0.95 | IQM AUC (method / baseline) | "
@@ -255,7 +295,8 @@ def render_pooled(comparisons: list[PooledComparison]) -> str:
         n = c.strata * c.seeds
         lines.append(
             f"| {', '.join(c.envs)} | {c.method} vs {c.baseline} | {c.strata} x {c.seeds} | {c.reached}/{n} vs "
-            f"{c.baseline_reached}/{n} | {c.auc.value:.3f} / {c.baseline_auc.value:.3f} | {c.poi_auc.text(2)} | "
+            f"{c.baseline_reached}/{n} | {c.auc.value:.3f} / {c.baseline_auc.value:.3f} | "
+            f"{_auc_cell(c.poi_auc, c.same_unit)} | "
             f"{c.poi_final.text(2)} | {budget(c.budgets[0])} vs {budget(c.budgets[1])} | {c.verdict} |"
         )
     lines += ["", "Strata: each data draw of each env (runs are compared and resampled only within their own "
