@@ -197,12 +197,22 @@ WHEN_WINDOW = 25
 Hopper-v5 fall at its 8 ms step; on Racing-v0 the approach to the wall, its last 1.25 s at 20 Hz)."""
 
 
+def reads(algo: str, key: str) -> bool:
+    """Whether online method ``algo``'s runs read setting ``key`` (its registry's declaration,
+    ``UNUSED_FIELDS``); a run is given only the settings its method reads."""
+    return key not in UNUSED_FIELDS.get(algo, ())
+
+
+def read_by(algo: str, settings: dict[str, Any]) -> dict[str, Any]:
+    """The part of ``settings`` that ``algo`` reads (:func:`reads`)."""
+    return {k: v for k, v in settings.items() if reads(algo, k)}
+
+
 def gail_paper_settings() -> dict[str, Any]:
     """The paper's settings that GAIL reads and whose defaults differ from them (empty while
     GAIL's defaults are the paper's: the matrix then needs no separate GAIL (paper) column)."""
     defaults = AdversarialConfig(algo="gail")
-    unused = set(UNUSED_FIELDS["gail"])
-    return {k: v for k, v in PAPER_SETTINGS.items() if k not in unused and getattr(defaults, k) != v}
+    return {k: v for k, v in read_by("gail", PAPER_SETTINGS).items() if getattr(defaults, k) != v}
 
 
 def _scaled(count: int, scale: float) -> int:
@@ -411,7 +421,7 @@ def check_offline_settings(preset: Preset, keys: Sequence[str]) -> None:
         values = {repr(getattr(OFFLINE_METHODS[m.algo].config(), key)) for m in offline}
         if key in {f.name for f in fields(AdversarialConfig)}:  # else --set refuses it as unknown
             values |= {repr(getattr(AdversarialConfig(**{**m.overrides, "algo": m.algo}), key))
-                       for m in online_part(preset).methods if key not in UNUSED_FIELDS.get(m.algo, ())}
+                       for m in online_part(preset).methods if reads(m.algo, key)}
         if len(values) > 1:
             raise MixgailError(f"--set {key}: the preset's methods differ in it (their defaults), so one value "
                                "for all would erase the comparison")

@@ -44,6 +44,7 @@ from mixgail.experiments.metrics import (
     LAST_EVALUATIONS,
     THRESHOLD,
     MethodSummary,
+    Stability,
     hitting_time_ratio,
     probability_of_beating,
     stability,
@@ -385,6 +386,10 @@ class Report:
         """A column's search budget in env steps (None: not recorded)."""
         return None if self.ledger is None else self.ledger.budget(label)
 
+    def stabilities(self, label: str, threshold: float = THRESHOLD) -> list[Stability]:
+        """Whether each of ``label``'s seeds kept what it reached (:func:`~mixgail.experiments.metrics.stability`)."""
+        return [stability(r.scaled, threshold) for r in self.runs[label]]
+
 
 def build_report(root: str | Path, threshold: float = THRESHOLD, baseline: str | None = None) -> Report:
     """Summaries of every method under ``root`` and the comparisons with the baseline: the column
@@ -597,7 +602,7 @@ def _offline_lines(report: Report) -> list[str]:
 def _stability_lines(report: Report, threshold: float) -> list[str]:
     """Whether each method's seeds kept what they reached (docs/evaluation.md, "Stability")."""
     s = report.summaries
-    per = {m.label: [stability(r.scaled, threshold) for r in report.runs[m.label]] for m in s}
+    per = {m.label: report.stabilities(m.label, threshold) for m in s}
 
     def holds(label: str) -> str:
         runs = per[label]

@@ -37,13 +37,21 @@ from mixgail.experiments.datasets import (
     resolve_negative_source,
 )
 from mixgail.experiments.budget import size_budget
-from mixgail.experiments.presets import TASK_SIZED, MethodSpec, Preset, is_offline, method_roles, offline_fields
+from mixgail.experiments.presets import (
+    TASK_SIZED,
+    MethodSpec,
+    Preset,
+    is_offline,
+    method_roles,
+    offline_fields,
+    read_by,
+)
 from mixgail.experiments.searches import SearchEntry, column_entries, merge_ledger
 from mixgail.experiments.stage import DEV, Draw, check_stage, claim_stage
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.sweep import RunResult, RunSpec, run_sweep
 from mixgail.experiments.twins import fill_twins, split_twins
-from mixgail.trainers.config import LEGACY_DEFAULTS, UNUSED_FIELDS, AdversarialConfig
+from mixgail.trainers.config import LEGACY_DEFAULTS, AdversarialConfig
 
 RECORDED_ONLY = ("eval_seeds", "score_reference")
 """config.json keys that a run derives from its config and data, not settings of the preset."""
@@ -177,9 +185,7 @@ def make_specs(
             defaults = env_profile(preset.env).train_defaults or {}
             # A --set key the method does not read is not its setting (GAIL reads no eta): left out,
             # as config.json always left it, rather than refused as another method's.
-            unread = UNUSED_FIELDS.get(method.algo, ())
-            given = {k: v for k, v in (overrides or {}).items() if k not in unread}
-            fields: dict[str, Any] = {**defaults, **method.overrides, **given}
+            fields: dict[str, Any] = {**defaults, **method.overrides, **read_by(method.algo, overrides or {})}
             fields.update(
                 **stage_fields, label=method.label, algo=method.algo, env=preset.env, steps=preset.steps, seed=seed,
                 env_kwargs=dict(preset.env_kwargs),

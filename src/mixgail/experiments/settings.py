@@ -14,8 +14,8 @@ import json
 from typing import Any
 
 from mixgail.errors import MixgailError
-from mixgail.experiments.presets import Preset
-from mixgail.trainers.config import AdversarialConfig, UNUSED_FIELDS
+from mixgail.experiments.presets import Preset, read_by, reads
+from mixgail.trainers.config import AdversarialConfig
 
 SET_BY_EXPERIMENT = {"label": "the preset", "algo": "the preset", "env": "--env", "steps": "--steps",
                      "seed": "--seeds", "expert": "the preset's data", "negative": "the preset's data",
@@ -58,7 +58,7 @@ def values_read(preset: Preset, key: str) -> set[str]:
     """
     values = set()
     for method in preset.methods:
-        if key in UNUSED_FIELDS.get(method.algo, ()):
+        if not reads(method.algo, key):
             continue
         config = AdversarialConfig(**{**method.overrides, "algo": method.algo})
         values.add(json.dumps(getattr(config, key), sort_keys=True, default=str))
@@ -97,9 +97,7 @@ def _check(preset: Preset, settings: dict[str, Any]) -> None:
     """Every value checked now, before anything is made, on each method that reads it (a run is
     given only the settings its method reads: mixgail/experiments/runner.py ``make_specs``)."""
     for method in preset.methods:
-        unread = UNUSED_FIELDS.get(method.algo, ())
-        AdversarialConfig(**{**method.overrides, "algo": method.algo,
-                             **{k: v for k, v in settings.items() if k not in unread}})
+        AdversarialConfig(**{**method.overrides, "algo": method.algo, **read_by(method.algo, settings)})
 
 
 def parse_settings(items: list[str], preset: Preset) -> dict[str, object]:
@@ -194,7 +192,7 @@ def parse_method_grids(items: list[str], preset: Preset) -> dict[str, dict[str, 
             raise MixgailError(f"--grid-for {label.strip()}: not a method of {preset.name}; its methods: "
                                f"{', '.join(m.label for m in preset.methods)}")
         key = rest.partition("=")[0].strip()
-        if key in UNUSED_FIELDS.get(method.algo, ()):
+        if not reads(method.algo, key):
             raise MixgailError(f"--grid-for {method.label}:{key}: {method.algo} does not read {key}")
         if key in method.overrides:
             raise MixgailError(f"--grid-for {method.label}:{key}: it is what makes the column {method.label} "

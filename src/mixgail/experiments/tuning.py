@@ -43,7 +43,6 @@ from typing import Any
 from mixgail.checkpoint import atomic_write_text
 from mixgail.errors import MixgailError
 from mixgail.experiments.datasets import check_expert_source, resolve_expert_source
-from mixgail.experiments.metrics import stability
 from mixgail.experiments.presets import GENERIC_STEPS, TASK_SIZED, Preset
 from mixgail.experiments.report import Report, write_report
 from mixgail.experiments.runner import check_existing_runs, make_specs, planned_data, prepare_data
@@ -289,13 +288,12 @@ def check_criterion(criterion: str) -> None:
 def _method_scores(report: Report, label: str) -> dict[str, Any]:
     """One method's scores at one point: IQM AUC and final score with their CIs, the IQM of the
     runs' last-three means (``last3``) and how many seeds hold (docs/evaluation.md)."""
-    stats = report.statistics[label]
-    kept = [stability(run.scaled) for run in report.runs[label] if len(run.scaled)]
-    last3 = iqm_estimate([s.last_mean for s in kept]) if kept else None
+    stats, kept = report.statistics[label], report.stabilities(label)
+    last3 = iqm_estimate([s.last_mean for s in kept])  # the report's "IQM last-3 score"
     return {
         "auc": stats["auc"].value, "auc_ci": [stats["auc"].low, stats["auc"].high],
         "final": stats["final"].value, "final_ci": [stats["final"].low, stats["final"].high],
-        "last3": last3.value if last3 else float("nan"), "last3_ci": [last3.low, last3.high] if last3 else None,
+        "last3": last3.value, "last3_ci": [last3.low, last3.high],
         "holds": sum(s.holds for s in kept), "seeds": len(report.runs[label]),
     }
 
